@@ -266,8 +266,11 @@ def _run_dir(study, folder: Path, out):
 @click.option("--trials", type=click.IntRange(min=1), default=None, help="Override optimizer.trials (total).")
 @click.option("--storage", "storage_url", default=None,
               help="Any optuna storage URL (e.g. postgresql://…); default: a journal file in the run folder.")
+@click.option("--workers", type=click.IntRange(min=1), default=None,
+              help="Worker processes on this host, all on one study (any storage; with an RDB --storage, "
+                   "other hosts can join with `exodesign worker`).")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
-def optimize(study_file, out, resume, seed, trials, storage_url, quiet):
+def optimize(study_file, out, resume, seed, trials, storage_url, workers, quiet):
     """Search attachment points (with rest and tendon lengths sized by the LP) for a study.
 
     Writes the storage, all trials, Pareto sets for walking, running and both, hypervolume,
@@ -280,6 +283,7 @@ def optimize(study_file, out, resume, seed, trials, storage_url, quiet):
         study, folder, problem = _load_study(study_file)
         run_dir = _run_dir(study, folder, out)
         from .optimize.runner import run_study
+        from .optimize.workers import run_workers, workers_mode
         from .report.optimize_report import write_resolved_study, write_run_folder
 
         seed_used = study.optimizer.seed if seed is None else seed
@@ -287,7 +291,8 @@ def optimize(study_file, out, resume, seed, trials, storage_url, quiet):
         cmd = " ".join(shlex.quote(a) for a in ["exodesign", "optimize", str(study_file), "--out", str(run_dir)]
                        + (["--resume"] if resume else []) + (["--seed", str(seed)] if seed is not None else [])
                        + (["--trials", str(trials)] if trials is not None else [])
-                       + (["--storage", storage_url] if storage_url else []))
+                       + (["--storage", storage_url] if storage_url else [])
+                       + (["--workers", str(workers)] if workers is not None else []))
         if not resume and run_dir.exists() and (run_dir / "run.json").exists():
             raise InputError(str(run_dir), "--out", "already holds a run; continue it with --resume or choose "
                                                     "another folder")
@@ -295,9 +300,14 @@ def optimize(study_file, out, resume, seed, trials, storage_url, quiet):
             # first: a run killed before it ends can still be reported (exodesign report)
             run_dir.mkdir(parents=True, exist_ok=True)
             write_resolved_study(run_dir, study, study_file)
+        n_workers = workers_mode(run_dir, url, workers, resume)
         try:
-            result = run_study(study, problem, run_dir, storage_url=url, resume=resume, seed=seed_used,
-                               trials=trials, progress=None if not quiet else False)
+            if n_workers is None:
+                result = run_study(study, problem, run_dir, storage_url=url, resume=resume, seed=seed_used,
+                                   trials=trials, progress=None if not quiet else False)
+            else:
+                result = run_workers(study, problem, run_dir, storage_url=url, workers=n_workers, resume=resume,
+                                     seed=seed_used, trials=trials, progress=None if not quiet else False)
         except KeyboardInterrupt:
             click.echo(f"interrupted: finished trials are stored in {run_dir}; continue with --resume", err=True)
             sys.exit(EXIT_INTERRUPTED)
@@ -309,6 +319,30 @@ def optimize(study_file, out, resume, seed, trials, storage_url, quiet):
     if result.n_feasible == 0:
         click.echo("error: no feasible design; the report lists the least-infeasible ones", err=True)
         sys.exit(EXIT_INFEASIBLE)
+
+
+@cli.command()
+@click.argument("target", metavar="RUN_DIR_OR_STUDY", type=click.Path(exists=True, path_type=Path))
+@click.option("--storage", "storage_url", default=None,
+              help="The study's shared storage URL (default: the run folder's, or the study file's `storage`).")
+@click.option("--trials", type=click.IntRange(min=1), default=None,
+              help="Total budget (default: the one the run recorded in the storage).")
+@click.option("--quiet", is_flag=True, help="No progress bar.")
+def worker(target, storage_url, trials, quiet):
+    """Work on a study as one more process (on any host that reaches its storage) until its budget is stored."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from .optimize.workers import worker_command
+
+    try:
+        code = worker_command(target, storage_url, trials=trials, progress=False if quiet else None, echo=click.echo)
+    except KeyboardInterrupt:
+        click.echo("interrupted: every trial this worker finished is stored", err=True)
+        sys.exit(EXIT_INTERRUPTED)
+    except ExodesignError as e:
+        _fail(str(e))
+    sys.exit(code)
 
 
 @cli.command()

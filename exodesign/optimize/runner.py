@@ -64,7 +64,7 @@ from optuna.samplers import NSGAIIISampler, NSGAIISampler, RandomSampler, TPESam
 from optuna.trial import TrialState
 
 from .progress import make_progress
-from .storage import (JOURNAL_NAME, RunFolderLock, StorageError, default_storage_url, is_journal_url,
+from .storage import (JOURNAL_NAME, RunFolderLock, SharedStore, StorageError, default_storage_url, is_journal_url,
                       journal_path_of, open_storage, read_run_json, study_names, write_run_json)
 
 try:  # optuna internal: Study.tell without the deep copy of the returned trial
@@ -432,9 +432,10 @@ def run_study(study, problem, run_dir, *, storage_url=None, resume: bool = False
             if exists:
                 persistent = optuna.load_study(study_name=name, storage=storage)
             else:
-                persistent = optuna.create_study(study_name=name, storage=storage,
-                                                 directions=["minimize"] * n_obj)
-                persistent.set_user_attr("exodesign", signature)
+                with handle.batch():     # journal: study + signature in one append (a kill leaves both or neither)
+                    persistent = optuna.create_study(study_name=name, storage=storage,
+                                                     directions=["minimize"] * n_obj)
+                    persistent.set_user_attr("exodesign", signature)
         if resume:
             _check_signature(persistent, signature, n_obj, url)
 
@@ -492,8 +493,11 @@ def run_study(study, problem, run_dir, *, storage_url=None, resume: bool = False
                 rec = _generation(work, problem, B, generation, variables, sizes, constraint_names, front,
                                   n_obj)
                 new = work.get_trials(deepcopy=False)[n_persisted:]
-                with handle.batch():
-                    persistent.add_trials(new)
+                if handle.kind == "rdb":       # one transaction of bulk INSERTs (add_trials: ORM work per row)
+                    SharedStore(handle, persistent._study_id).commit(new, None)
+                else:
+                    with handle.batch():
+                        persistent.add_trials(new)
                 n_persisted += len(new)
                 if handle.kind == "journal":
                     n_stored = len(storage.get_all_trials(persistent._study_id, deepcopy=False))
@@ -535,7 +539,7 @@ def run_study(study, problem, run_dir, *, storage_url=None, resume: bool = False
             info.update(status=status, stopped_at=session["stopped_at"])
             try:
                 write_run_json(run_dir, info)
-            except OSError:  # pragma: no cover
+            except (OSError, StorageError):  # pragma: no cover — the original error matters more
                 pass
         raise
     finally:
@@ -579,8 +583,11 @@ def _warm_ga_sampler(sampler, work) -> None:
         sampler.get_parent_population(work, g)
 
 
-def _generation(work, problem, B, generation, variables, sizes, constraint_names, front, n_obj) -> dict:
-    """Ask B trials, evaluate them in one call, set constraints and attrs, tell all."""
+def _generation(work, problem, B, generation, variables, sizes, constraint_names, front, n_obj,
+                extra_attrs: dict | None = None) -> dict:
+    """Ask B trials, evaluate them in one call, set constraints and attrs, tell all.
+
+    ``extra_attrs``: more user attrs for every trial (the multi-worker runner's ``worker``)."""
     trials = [work.ask() for _ in range(B)]
     X = np.empty((B, len(variables)))
     S = np.empty((B, len(sizes)), dtype=int) if sizes else None
@@ -605,6 +612,8 @@ def _generation(work, problem, B, generation, variables, sizes, constraint_names
         trial.set_user_attr("total_violation", float(violation[i]) if math.isfinite(violation[i]) else None)
         if rest is not None:
             trial.set_user_attr("rest_length_m", [float(v) if math.isfinite(v) else None for v in rest[i]])
+        for k, v in (extra_attrs or {}).items():
+            trial.set_user_attr(k, v)
         if finite[i]:
             _tell(work, trial, F[i].tolist())
         else:

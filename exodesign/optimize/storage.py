@@ -24,6 +24,17 @@ trials left RUNNING by other writers are handled by the runner.
 
 One runner per run folder: :class:`RunFolderLock` holds an exclusive ``flock`` on the folder
 itself (released by the kernel when the process dies, so a kill leaves no stale lock).
+
+Several writers (:mod:`exodesign.optimize.workers`): :class:`SharedStore` commits a generation of
+finished trials atomically with respect to a trial budget — journal: under
+:class:`SharedJournalLock` (an ``flock`` on the journal + optuna's symlink lock, so a killed
+writer's lock is broken at once) inside :meth:`BatchedJournalFileBackend.locked_batch`, one append;
+RDB: one transaction holding the study row lock, rows bulk-written in optuna's schema (``COPY`` on
+PostgreSQL), retried without ever storing a generation twice. A damaged journal line raises
+:class:`JournalCorruptError` (a :class:`StorageError` naming line and byte); :func:`salvage_journal`
+(``python -m exodesign.optimize.storage salvage PATH``) keeps every readable record. A writer that
+cannot append (disk full, no permission) cuts its partial write back out and raises
+:class:`StorageError`. See ``docs/workers.md``.
 """
 from __future__ import annotations
 
@@ -83,6 +94,8 @@ class BatchedJournalFileBackend(BaseJournalBackend):
         self._buffer: list[dict] | None = None
         self._buffer_base = 0
         self.n_appends = 0                       # physical appends (one fsync each)
+        self.notes: list[str] = []               # repairs done while writing (partial tails)
+        self._poisoned: str | None = None        # a batch the storage above already replayed was not written
 
     @property
     def file_path(self) -> str:
@@ -103,14 +116,26 @@ class BatchedJournalFileBackend(BaseJournalBackend):
                     self._offsets[number + 1] = self._offsets[number] + len(line)
                     self._n_lines = number + 1
                 if decode and number >= log_number_from:
-                    yield json.loads(line)
+                    try:
+                        log = json.loads(line)
+                    except ValueError as e:
+                        raise JournalCorruptError(self._file_path, number, self._offsets[number], e) from None
+                    if not isinstance(log, dict) or "op_code" not in log:
+                        raise JournalCorruptError(self._file_path, number, self._offsets[number],
+                                                  "not an optuna journal record")
+                    yield log
 
     def _catch_up(self) -> None:
         """Learn the offsets of lines other writers appended (nothing decoded)."""
         for _ in self._read_file(self._n_lines, decode=False):
             pass
 
+    def _check_usable(self) -> None:
+        if self._poisoned:
+            raise StorageError(f"{self._file_path}: {self._poisoned}; reopen the storage")
+
     def read_logs(self, log_number_from: int) -> Iterator[dict[str, Any]]:
+        self._check_usable()
         if self._buffer is None:
             yield from self._read_file(log_number_from)
             return
@@ -122,32 +147,67 @@ class BatchedJournalFileBackend(BaseJournalBackend):
 
     # writing ------------------------------------------------------------------------------
     def append_logs(self, logs: list[dict[str, Any]]) -> None:
+        self._check_usable()
         if self._buffer is not None:
             self._buffer.extend(logs)
             return
         self._write(logs)
 
-    def _write(self, logs: list[dict[str, Any]]) -> None:
+    def _write(self, logs: list[dict[str, Any]], *, locked: bool = False) -> None:
         if not logs:
             return
         lines = [(json.dumps(log, separators=(",", ":")) + "\n").encode("utf-8") for log in logs]
-        self._lock.acquire()
+        if not locked:
+            self._lock.acquire()
         try:
             self._catch_up()
-            with open(self._file_path, "ab") as f:
-                start = f.seek(0, os.SEEK_END)
-                f.write(b"".join(lines))
+            self._append_locked(b"".join(lines), len(lines))
+        finally:
+            if not locked:
+                self._lock.release()
+        self.n_appends += 1
+
+    def _append_locked(self, data: bytes, n_lines: int) -> None:
+        """Append whole lines (the caller holds the journal lock): one ``write`` and one ``fsync``.
+
+        A partial last line can only be a write cut by a killed writer (a live one would hold the
+        lock): it is truncated first — else our first line would be glued to it and the journal
+        would become unreadable. If the append fails (disk full, file-size limit, I/O error), the
+        file is cut back to its size before the append, so no partial record of ours stays, and
+        :class:`StorageError` says what was not stored.
+        """
+        dropped = _truncate_partial_tail(self._file_path)
+        if dropped:
+            msg = (f"{self._file_path}: dropped a partial last record of {dropped} bytes before appending "
+                   "(a write cut by a killed writer; every complete record is kept)")
+            logger.warning(msg)
+            self.notes.append(msg)
+        with open(self._file_path, "ab") as f:
+            start = f.seek(0, os.SEEK_END)
+            try:
+                f.write(data)
                 f.flush()
                 os.fsync(f.fileno())
-            if self._offsets[self._n_lines] == start:    # the file ended with our last known line
-                pos = start
-                for line in lines:
-                    pos += len(line)
-                    self._n_lines += 1
-                    self._offsets[self._n_lines] = pos
-        finally:
-            self._lock.release()
-        self.n_appends += 1
+            except OSError as e:
+                undone = True
+                try:
+                    f.truncate(start)
+                    os.fsync(f.fileno())
+                except OSError:
+                    undone = False
+                raise StorageError(
+                    f"{self._file_path}: cannot append {n_lines} record(s) ({errno.errorcode.get(e.errno, e.errno)}: "
+                    f"{e.strerror or e}); they are NOT stored"
+                    + ("" if undone else " (a partial record may remain at the end of the file: readers ignore it "
+                                         "and the next writer or --resume removes it)")
+                    + "; every record written before is intact — free space / fix permissions, then resume"
+                ) from None
+        if self._offsets[self._n_lines] == start:    # the file ended with our last known line
+            pos = start
+            for line in data.splitlines(keepends=True):
+                pos += len(line)
+                self._n_lines += 1
+                self._offsets[self._n_lines] = pos
 
     @contextlib.contextmanager
     def batch(self):
@@ -165,8 +225,202 @@ class BatchedJournalFileBackend(BaseJournalBackend):
             ok = True
         finally:
             buffer, self._buffer = self._buffer, None
-            if ok:
-                self._write(buffer)
+            self._finish_batch(buffer, ok, locked=False)
+
+    def _finish_batch(self, buffer, ok: bool, *, locked: bool) -> None:
+        """Write a batch; if it is not written, the JournalStorage above has replayed logs the file
+        will never hold — every later use of this backend raises (reopen the storage)."""
+        try:
+            if ok and buffer:
+                self._write(buffer, locked=locked)
+        except BaseException:
+            self._poisoned = f"a batch of {len(buffer)} record(s) was not written"
+            raise
+        if not ok and buffer:
+            self._poisoned = f"a batch of {len(buffer)} record(s) was abandoned"
+
+
+    @contextlib.contextmanager
+    def locked_batch(self):
+        """Like :meth:`batch`, but the journal lock is held for the whole block.
+
+        This is the multi-writer form: no other writer can append while the block runs, so what
+        the ``JournalStorage`` above reads inside it (the file, then our buffered logs) is exactly
+        what the file will hold after the append — a read-check-write (e.g. "how many trials are
+        stored? then add at most budget − that many") is atomic across processes. Keep the block
+        short (it excludes every other writer).
+        """
+        if self._buffer is not None:
+            raise RuntimeError("locked_batch() inside a batch")
+        self._lock.acquire()
+        try:
+            self._catch_up()
+            self._buffer, self._buffer_base = [], self._n_lines
+            ok = False
+            try:
+                yield
+                ok = True
+            finally:
+                buffer, self._buffer = self._buffer, None
+                self._finish_batch(buffer, ok, locked=True)
+        finally:
+            self._lock.release()
+
+
+class JournalCorruptError(StorageError):
+    """A complete journal line that is not a journal record (the file was damaged)."""
+
+    def __init__(self, path, index: int, offset: int, reason):
+        self.path, self.index, self.offset = str(path), index, offset
+        super().__init__(
+            f"{path}: line {index + 1} (byte {offset}) is not a journal record ({reason}): the file is damaged and "
+            f"cannot be replayed past it. Nothing was changed. Recover with "
+            f"`python -m exodesign.optimize.storage salvage {path}` (keeps every readable record, moves the "
+            f"damaged file aside as {Path(path).name}.damaged-<time>), then resume")
+
+
+def _truncate_partial_tail(path) -> int:
+    """Cut a last line without newline (call only while holding the journal lock)."""
+    try:
+        size = os.path.getsize(path)
+    except FileNotFoundError:
+        return 0
+    if size == 0:
+        return 0
+    with open(path, "rb") as f:
+        f.seek(size - 1)
+        if f.read(1) == b"\n":
+            return 0
+    return repair_journal_tail(path)
+
+
+class SharedJournalLock:
+    """The journal lock for several writers: an ``flock`` on the journal, plus optuna's symlink lock.
+
+    optuna's ``JournalFileSymlinkLock`` (``<journal>.lock``) stays the lock every optuna writer
+    honours; a writer killed while holding it leaves the symlink behind, and optuna would wait its
+    30 s grace period before breaking it. Every exodesign writer takes an exclusive ``flock`` on
+    the journal file first (the kernel drops it when the process dies) and keeps it while it holds
+    the symlink, so a symlink found while we hold the ``flock`` was left by a killed exodesign
+    writer — or belongs to a plain optuna writer, which holds it for milliseconds: it is removed
+    once it is older than ``stale_after_s`` (logged, in :attr:`notes`).
+    """
+
+    def __init__(self, journal_path, stale_after_s: float = STALE_LOCK_AGE_S, warn_after_s: float = 10.0):
+        self.path = str(journal_path)
+        self.lock_file = self.path + ".lock"
+        self.stale_after_s = stale_after_s
+        self.warn_after_s = warn_after_s
+        self.notes: list[str] = []
+        self._fd = None
+        self.grace_period = None   # optuna API compatibility
+
+    def acquire(self) -> bool:
+        fd = os.open(self.path, os.O_RDONLY | os.O_CREAT, 0o644)
+        t0 = time.monotonic()
+        warned = t0
+        sleep = 0.0005
+        try:
+            while True:
+                try:
+                    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                    break
+                except BlockingIOError:
+                    if time.monotonic() - warned > self.warn_after_s:
+                        logger.warning("%s: waiting for another writer's journal lock for %.0f s", self.path,
+                                       time.monotonic() - t0)
+                        warned = time.monotonic()
+                    time.sleep(sleep)
+                    sleep = min(sleep * 2, 0.02)
+            sleep = 0.0005
+            while True:
+                try:
+                    os.symlink(self.path, self.lock_file)
+                    break
+                except FileExistsError:
+                    try:
+                        age = time.time() - os.lstat(self.lock_file).st_mtime
+                    except FileNotFoundError:
+                        continue
+                    if age > self.stale_after_s:
+                        with contextlib.suppress(FileNotFoundError):
+                            os.unlink(self.lock_file)
+                        msg = (f"removed a stale journal lock {self.lock_file} ({age:.0f} s old, left by a killed "
+                               "writer)")
+                        logger.warning(msg)
+                        self.notes.append(msg)
+                        continue
+                    time.sleep(sleep)
+                    sleep = min(sleep * 2, 0.02)
+        except BaseException:
+            with contextlib.suppress(OSError):
+                fcntl.flock(fd, fcntl.LOCK_UN)
+            os.close(fd)
+            raise
+        self._fd = fd
+        return True
+
+    def release(self) -> None:
+        try:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(self.lock_file)
+        finally:
+            fd, self._fd = self._fd, None
+            if fd is not None:
+                with contextlib.suppress(OSError):
+                    fcntl.flock(fd, fcntl.LOCK_UN)
+                os.close(fd)
+
+
+def salvage_journal(path, *, keep_damaged: bool = True) -> dict:
+    """Recover a damaged journal: keep every readable record, drop the damaged lines.
+
+    The original is kept as ``<name>.damaged-<UTC time>`` (unless ``keep_damaged=False``), the new
+    file is written next to it and renamed over the journal (atomic). exodesign writes each trial
+    as ONE self-contained record, so dropping a damaged line loses that line's trial only and the
+    rest replays consistently. A journal holding per-operation records written by plain optuna
+    clients (op codes 5–9, which name trials by position) after a damaged line cannot be salvaged
+    safely: :class:`StorageError` then, nothing changed. Returns ``{"kept", "dropped",
+    "dropped_lines", "backup"}``. Run it while no process writes to the journal.
+    """
+    path = Path(path)
+    kept, dropped = [], []
+    data = path.read_bytes()
+    *whole, tail = data.split(b"\n")          # tail: a last line without newline (b"" if none)
+    first_bad = None
+    for i, raw in enumerate(whole):
+        try:
+            log = json.loads(raw)
+            ok = isinstance(log, dict) and "op_code" in log
+        except ValueError:
+            ok = False
+        if not ok:
+            first_bad = i if first_bad is None else first_bad
+            dropped.append(i + 1)
+            continue
+        if first_bad is not None and int(log["op_code"]) == 0:
+            raise StorageError(f"{path}: a study is created (record {i + 1}) after the damaged record "
+                               f"{first_bad + 1}, which may have created another; study numbers could shift. "
+                               "Not salvaged (nothing changed); restore the file from a backup")
+        if first_bad is not None and int(log["op_code"]) in (5, 6, 7, 8, 9, 10):
+            raise StorageError(f"{path}: record {i + 1} refers to trials by position after the damaged "
+                               f"record {first_bad + 1}; dropping the damaged one would misattribute it. "
+                               "Not salvaged (nothing changed); restore the file from a backup")
+        kept.append(raw + b"\n")
+    if tail:
+        dropped.append(len(whole) + 1)         # a write cut by a kill: never a record
+    backup = None
+    if keep_damaged:
+        backup = path.with_name(f"{path.name}.damaged-{time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())}")
+        backup.write_bytes(data)
+    tmp = path.with_name(path.name + ".salvage.tmp")
+    with open(tmp, "wb") as f:
+        f.write(b"".join(kept))
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+    return {"kept": len(kept), "dropped": len(dropped), "dropped_lines": dropped,
+            "backup": None if backup is None else str(backup)}
 
 
 # ---- journal hygiene after a hard kill ---------------------------------------------------------
@@ -268,28 +522,48 @@ def journal_path_of(url: str) -> Path:
     return Path(url[len(JOURNAL_PREFIX):])
 
 
-def open_storage(url, *, prepare: bool = False) -> StorageHandle:
+def open_storage(url, *, prepare: bool = False, shared: bool = False) -> StorageHandle:
     """Open a storage: ``journal:<path>``, an RDB URL, or an optuna storage object.
 
     ``prepare``: repair the journal after a crash first (see :func:`prepare_journal`); only safe
-    while holding the run-folder lock.
+    while holding the run-folder lock. ``shared``: several processes write the storage — the
+    journal gets :class:`SharedJournalLock` (which also breaks a killed writer's lock at once)
+    and the runner's writes go through :meth:`BatchedJournalFileBackend.locked_batch`.
+    Errors (no permission, unreachable server, missing driver) are :class:`StorageError`.
     """
     if isinstance(url, BaseStorage):
         return StorageHandle(url, repr(url), "object")
     if is_journal_url(url):
         path = journal_path_of(url)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        notes = prepare_journal(path) if prepare else []
-        backend = BatchedJournalFileBackend(path)
-        return StorageHandle(JournalStorage(backend), url, "journal", backend, notes)
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            notes = prepare_journal(path) if prepare else []
+            backend = BatchedJournalFileBackend(path, SharedJournalLock(path) if shared else None)
+            storage = JournalStorage(backend)
+        except OSError as e:
+            raise StorageError(f"storage {url}: cannot open the journal ({e.strerror or e}"
+                               f"{': ' + e.filename if getattr(e, 'filename', None) else ''})") from None
+        return StorageHandle(storage, url, "journal", backend, notes)
     if not isinstance(url, str) or "://" not in url:
         raise StorageError(f"storage {url!r}: expected an optuna storage URL (sqlite:///…, postgresql://…) "
                            f"or {JOURNAL_PREFIX}<path>")
     try:
-        storage = optuna.storages.RDBStorage(url)
+        # several workers: a connection dropped by a server restart is replaced, not reused
+        kw = {"engine_kwargs": {"pool_pre_ping": True}} if shared and not url.startswith("sqlite") else {}
+        storage = optuna.storages.RDBStorage(url, **kw)
     except Exception as e:  # noqa: BLE001 — bad URL, missing driver, unreachable server
-        raise StorageError(f"storage {url}: cannot open ({type(e).__name__}: {e})") from None
+        why = str(e).strip().splitlines()[0] if str(e).strip() else ""
+        raise StorageError(f"storage {_mask(url)}: cannot open ({type(e).__name__}: {why})") from None
     return StorageHandle(storage, url, "rdb")
+
+
+def _mask(url: str) -> str:
+    try:
+        from sqlalchemy.engine import make_url
+
+        return make_url(url).render_as_string(hide_password=True)
+    except Exception:  # noqa: BLE001
+        return url
 
 
 def study_names(storage: BaseStorage) -> list[str]:
@@ -298,20 +572,31 @@ def study_names(storage: BaseStorage) -> list[str]:
 
 # ---- the run folder ----------------------------------------------------------------------------
 class RunFolderLock:
-    """Exclusive ``flock`` on the run folder (no file written; the kernel releases it on death)."""
+    """``flock`` on the run folder (no file written; the kernel releases it on death).
 
-    def __init__(self, run_dir):
+    Exclusive for the single-process runner; ``shared=True`` for the workers of a multi-worker
+    run (any number of them together, but never together with a single-process runner).
+    """
+
+    def __init__(self, run_dir, shared: bool = False):
         self.run_dir = Path(run_dir)
+        self.shared = shared
         self._fd = None
 
     def acquire(self) -> "RunFolderLock":
-        self.run_dir.mkdir(parents=True, exist_ok=True)
-        fd = os.open(self.run_dir, os.O_RDONLY)
         try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            self.run_dir.mkdir(parents=True, exist_ok=True)
+            fd = os.open(self.run_dir, os.O_RDONLY)
+        except OSError as e:
+            raise StorageError(f"{self.run_dir}: cannot use the run folder ({e.strerror or e})") from None
+        try:
+            fcntl.flock(fd, (fcntl.LOCK_SH if self.shared else fcntl.LOCK_EX) | fcntl.LOCK_NB)
         except OSError as e:
             os.close(fd)
             if e.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
+                if self.shared:
+                    raise StorageError(f"{self.run_dir}: a single-process exodesign run (without --workers) is using "
+                                       "this run folder; workers can join only a run started with --workers") from None
                 raise StorageError(f"{self.run_dir}: another exodesign run is using this run folder") from None
             logger.warning("%s: cannot lock the run folder (%s); continuing without the lock", self.run_dir, e)
             return self
@@ -344,11 +629,22 @@ def read_run_json(run_dir) -> dict | None:
 
 
 def write_run_json(run_dir, data: dict) -> None:
-    """Write ``run.json`` atomically (temp file + rename)."""
+    """Write ``run.json`` atomically (temp file + fsync + rename); :class:`StorageError` if it cannot.
+
+    A failed write leaves the previous ``run.json`` as it was (and no temp file)."""
     p = Path(run_dir) / RUN_JSON
-    tmp = p.with_name(p.name + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2, default=str) + "\n")
-    os.replace(tmp, p)
+    tmp = p.with_name(f"{p.name}.{os.getpid()}.tmp")
+    try:
+        with open(tmp, "w") as f:
+            f.write(json.dumps(data, indent=2, default=str) + "\n")
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, p)
+    except OSError as e:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise StorageError(f"{p}: cannot write the run record ({errno.errorcode.get(e.errno, e.errno)}: "
+                           f"{e.strerror or e}); the trials in the storage are not affected") from None
 
 
 def load_run_study(run_dir, study_name: str | None = None) -> optuna.Study:
@@ -363,3 +659,365 @@ def load_run_study(run_dir, study_name: str | None = None) -> optuna.Study:
         url = default_storage_url(run_dir)          # the folder was moved: the journal moved with it
     handle = open_storage(url)
     return optuna.load_study(study_name=study_name or info["study_name"], storage=handle.storage)
+
+
+# ---- several writers: atomic "count, then add at most the budget" ----------------------------------
+#: The user attr every trial the runner evaluated carries (trials without it — a plain optuna
+#: client's, or ones marked FAIL after a kill — are not counted toward a budget).
+EVALUATED_ATTR = "generation"
+#: Study system attr prefix of the worker registry (``exodesign:worker:<index>`` → its record).
+WORKER_KEY = "exodesign:worker:"
+
+
+def is_evaluated_trial(t) -> bool:
+    return t.state.is_finished() and EVALUATED_ATTR in t.user_attrs
+
+
+class SharedStore:
+    """A study in a storage that several processes write; every write is atomic w.r.t. the budget.
+
+    * :meth:`commit` — in ONE critical section (journal: the journal lock, one append + fsync;
+      RDB: one transaction holding the study row lock, the same lock optuna takes to number a new
+      trial): count the evaluated trials stored, add at most ``budget −`` that many of the given
+      finished trials, return the numbers they got. Concurrent workers therefore never store more
+      than the budget, numbers are unique (the storage assigns them) and a kill in the middle
+      leaves nothing (a journal append is cut back or ignored, a transaction is rolled back).
+    * :meth:`new_trials` — the trials stored since the last call (incremental: the journal replays
+      only new lines, the RDB reads only trial ids above the last one seen).
+    * :meth:`claim_workers` — the next free worker indices of the registry (atomic the same way).
+    """
+
+    def __init__(self, handle: StorageHandle, study_id: int):
+        self.handle = handle
+        self.storage = handle.storage
+        self.study_id = study_id
+        self._pos = 0            # journal: trials of the study seen (by position = number)
+        self._last_id = -1       # rdb: highest trial id seen
+        if handle.kind == "rdb":
+            from optuna.storages._rdb import models  # noqa: F401 — fail early if optuna moved them
+
+    # -- reading ---------------------------------------------------------------------------------
+    def new_trials(self, skip: set[int] | frozenset = frozenset()) -> tuple[list, int]:
+        """(the trials stored since the last call whose numbers are not in ``skip``, how many were).
+
+        ``skip``: this worker's own trial numbers — already in its working copy, so the RDB does
+        not even read them back (optuna's ORM reader costs ≈ 2 ms per trial; the one here reads
+        the rows with five plain SELECTs)."""
+        if self.handle.kind == "rdb":
+            trials, n_skipped, last = _rdb_trials_after(self.storage, self.study_id, self._last_id, skip)
+            self._last_id = last
+            return trials, n_skipped
+        trials = self.storage.get_all_trials(self.study_id, deepcopy=False)
+        new = trials[self._pos:]
+        self._pos = len(trials)
+        keep = [t for t in new if t.number not in skip]
+        return keep, len(new) - len(keep)
+
+    def n_evaluated(self) -> int:
+        if self.handle.kind == "rdb":
+            from optuna.storages._rdb.storage import _create_scoped_session
+
+            with _create_scoped_session(self.storage.scoped_session) as session:
+                return _rdb_count_evaluated(session, self.study_id)
+        return sum(is_evaluated_trial(t) for t in self.storage.get_all_trials(self.study_id, deepcopy=False))
+
+    # -- writing ---------------------------------------------------------------------------------
+    def commit(self, trials: list, budget: int | None) -> list[int]:
+        """Store (up to the budget) these finished trials atomically; the numbers they got, in order."""
+        if not trials:
+            return []
+        if self.handle.kind == "rdb":
+            return _rdb_commit(self.storage, self.study_id, trials, budget)
+        if self.handle.kind != "journal":
+            raise StorageError("several workers need a journal or an RDB storage")
+        backend = self.handle.backend
+        self.storage.get_all_trials(self.study_id, deepcopy=False)   # replay others' new records outside the lock
+        with backend.locked_batch():
+            stored = self.storage.get_all_trials(self.study_id, deepcopy=False)
+            n_eval = sum(is_evaluated_trial(t) for t in stored)
+            k = len(trials) if budget is None else max(0, min(len(trials), budget - n_eval))
+            n0 = len(stored)
+            for t in trials[:k]:
+                self.storage.create_new_trial(self.study_id, template_trial=t)
+        return list(range(n0, n0 + k))
+
+    def claim_workers(self, n: int, make_record) -> list[int]:
+        """Reserve the next ``n`` worker indices; ``make_record(index)`` → the JSON record stored."""
+        if self.handle.kind == "rdb":
+            return _rdb_claim(self.storage, self.study_id, n, make_record)
+        with self.handle.backend.locked_batch():
+            attrs = self.storage.get_study_system_attrs(self.study_id)
+            start = 1 + max((int(k[len(WORKER_KEY):]) for k in attrs if k.startswith(WORKER_KEY)), default=-1)
+            for i in range(start, start + n):
+                self.storage.set_study_system_attr(self.study_id, f"{WORKER_KEY}{i}", make_record(i))
+        return list(range(start, start + n))
+
+    def set_worker_record(self, index: int, record: dict) -> None:
+        self.storage.set_study_system_attr(self.study_id, f"{WORKER_KEY}{index}", record)
+
+    def worker_records(self) -> dict[int, dict]:
+        attrs = self.storage.get_study_system_attrs(self.study_id)
+        return {int(k[len(WORKER_KEY):]): v for k, v in sorted(attrs.items()) if k.startswith(WORKER_KEY)}
+
+
+#: Waits between the attempts of an RDB commit that failed (rolled back) [s].
+RDB_RETRY_S = (0.2, 0.5, 1.0, 2.0, 4.0, 8.0)
+
+
+def _safe_url(storage) -> str:
+    """The storage URL without its password."""
+    try:
+        return storage.engine.url.render_as_string(hide_password=True)
+    except Exception:  # noqa: BLE001
+        return "<rdb>"
+
+
+def _rdb_models():
+    from optuna.storages._rdb import models
+
+    return models
+
+
+def _rdb_lock_study(session, study_id: int) -> None:
+    """Take the study row's write lock for the rest of the transaction (PostgreSQL/MySQL: a row
+    lock that also serialises optuna's own trial numbering; SQLite: the database write lock)."""
+    import sqlalchemy as sa
+
+    t = _rdb_models().StudyModel.__table__
+    res = session.execute(sa.update(t).where(t.c.study_id == study_id).values(study_name=t.c.study_name))
+    if res.rowcount == 0:
+        raise StorageError(f"study id {study_id} is not in the storage (deleted?)")
+
+
+def _rdb_count_evaluated(session, study_id: int) -> int:
+    import sqlalchemy as sa
+    from optuna.trial import TrialState
+
+    m = _rdb_models()
+    tr, ua = m.TrialModel.__table__, m.TrialUserAttributeModel.__table__
+    q = (sa.select(sa.func.count()).select_from(tr.join(ua, ua.c.trial_id == tr.c.trial_id))
+         .where(tr.c.study_id == study_id, ua.c.key == EVALUATED_ATTR,
+                tr.c.state.in_([TrialState.COMPLETE, TrialState.FAIL])))
+    return int(session.execute(q).scalar_one())
+
+
+def _utc_naive(dt):
+    from datetime import timezone
+
+    return None if dt is None else dt.astimezone(timezone.utc).replace(tzinfo=None)
+
+
+def _rdb_commit(storage, study_id: int, trials: list, budget: int | None) -> list[int]:
+    """Bulk-insert finished trials in optuna's schema, in one transaction under the study lock.
+
+    optuna's ``add_trials`` does ORM work per parameter and attribute (≈ 40 ms per 24-parameter
+    trial on PostgreSQL here); this writes the same rows with a handful of multi-row INSERTs.
+    Read back through optuna, the trials are identical (tested)."""
+    import sqlalchemy as sa
+    from optuna.distributions import distribution_to_json
+    from optuna.storages._rdb.storage import _create_scoped_session
+
+    m = _rdb_models()
+    T = m.TrialModel.__table__
+    for attempt in range(len(RDB_RETRY_S) + 1):
+        try:
+            with _create_scoped_session(storage.scoped_session) as session:
+                _rdb_lock_study(session, study_id)
+                if attempt:      # did the failed attempt commit after all (an error after COMMIT)?
+                    done = _rdb_find_stored(session, study_id, trials)
+                    if done is not None:
+                        return done
+                n_eval = _rdb_count_evaluated(session, study_id)
+                k = len(trials) if budget is None else max(0, min(len(trials), budget - n_eval))
+                if k == 0:
+                    return []
+                n0 = int(session.execute(sa.select(sa.func.count()).select_from(T)
+                                         .where(T.c.study_id == study_id)).scalar_one())
+                take = trials[:k]
+                _insert_rows(session, T, [
+                    {"number": n0 + i, "study_id": study_id, "state": t.state,
+                     "datetime_start": _utc_naive(t.datetime_start), "datetime_complete": _utc_naive(t.datetime_complete)}
+                    for i, t in enumerate(take)])
+                ids = dict(session.execute(sa.select(T.c.number, T.c.trial_id)
+                                           .where(T.c.study_id == study_id, T.c.number >= n0)).all())
+                values, params, uattrs, sattrs = [], [], [], []
+                for i, t in enumerate(take):
+                    tid = ids[n0 + i]
+                    if t.values is not None:
+                        for j, v in enumerate(t.values):
+                            sv, vt = m.TrialValueModel.value_to_stored_repr(v)
+                            values.append({"trial_id": tid, "objective": j, "value": sv, "value_type": vt})
+                    for name, value in t.params.items():
+                        d = t.distributions[name]
+                        params.append({"trial_id": tid, "param_name": name, "param_value": d.to_internal_repr(value),
+                                       "distribution_json": distribution_to_json(d)})
+                    uattrs += [{"trial_id": tid, "key": k_, "value_json": json.dumps(v)} for k_, v in t.user_attrs.items()]
+                    sattrs += [{"trial_id": tid, "key": k_, "value_json": json.dumps(v)} for k_, v in t.system_attrs.items()]
+                for model, rows in ((m.TrialValueModel, values), (m.TrialParamModel, params),
+                                    (m.TrialUserAttributeModel, uattrs), (m.TrialSystemAttributeModel, sattrs)):
+                    _insert_rows(session, model.__table__, rows)
+            return list(range(n0, n0 + k))
+        except optuna.exceptions.StorageInternalError as e:
+            # a deadlock, a serialisation failure, a dropped connection or a server restarting:
+            # the transaction was rolled back — retry for ≈ 15 s before giving up
+            if attempt == len(RDB_RETRY_S):
+                why = str(e.__cause__ or e).strip().splitlines()[0]
+                raise StorageError(f"storage {_safe_url(storage)}: cannot store {len(trials)} trial(s) ({why}); "
+                                   "they are NOT stored (the transaction was rolled back)") from None
+            logger.warning("storage %s: storing %d trial(s) failed (%s); retrying in %.1f s", _safe_url(storage),
+                           len(trials), str(e.__cause__ or e).strip().splitlines()[0], RDB_RETRY_S[attempt])
+            time.sleep(RDB_RETRY_S[attempt])
+    raise AssertionError("unreachable")
+
+
+def _rdb_find_stored(session, study_id: int, trials: list) -> list[int] | None:
+    """The numbers of these trials if an earlier attempt stored them (matched by their start and
+    completion times, microseconds, in order), else None — so a retried commit never stores a
+    generation twice."""
+    import sqlalchemy as sa
+
+    T = _rdb_models().TrialModel.__table__
+    first = trials[0]
+    hit = session.execute(sa.select(T.c.number).where(
+        T.c.study_id == study_id, T.c.datetime_start == _utc_naive(first.datetime_start),
+        T.c.datetime_complete == _utc_naive(first.datetime_complete)).order_by(T.c.number)).scalars().first()
+    if hit is None:
+        return None
+    rows = session.execute(sa.select(T.c.number, T.c.datetime_start, T.c.datetime_complete)
+                           .where(T.c.study_id == study_id, T.c.number >= hit, T.c.number < hit + len(trials))
+                           .order_by(T.c.number)).all()
+    k = 0
+    for r, t in zip(rows, trials):
+        if r.number != hit + k or r.datetime_start != _utc_naive(t.datetime_start) \
+                or r.datetime_complete != _utc_naive(t.datetime_complete):
+            break
+        k += 1
+    logger.warning("a failed commit had stored %d trial(s) after all (numbers %d…); not storing them again", k, hit)
+    return list(range(hit, hit + k))
+
+
+def _insert_rows(session, table, rows) -> None:
+    """Insert rows into one of optuna's tables: PostgreSQL (psycopg 3) ``COPY … FROM STDIN`` — one
+    stream, ≈ 5× faster than a pipelined executemany; elsewhere a plain executemany."""
+    import sqlalchemy as sa
+
+    if not rows:
+        return
+    conn = session.connection()
+    raw = getattr(conn.connection, "driver_connection", None)
+    if conn.dialect.name == "postgresql" and conn.dialect.driver == "psycopg" and hasattr(raw, "cursor"):
+        cols = list(rows[0])
+        types = {c: table.c[c].type for c in cols}
+        conv = {c: (lambda v: v.name) if isinstance(types[c], sa.Enum) else None for c in cols}
+        with raw.cursor() as cur:
+            with cur.copy(f'COPY {table.name} ({", ".join(cols)}) FROM STDIN') as cp:
+                for r in rows:
+                    cp.write_row([r[c] if conv[c] is None or r[c] is None else conv[c](r[c]) for c in cols])
+        return
+    session.execute(sa.insert(table), rows)
+
+
+def _rdb_trials_after(storage, study_id: int, last_trial_id: int, skip) -> tuple[list, int, int]:
+    """FrozenTrials of the study with ids above ``last_trial_id`` whose numbers are not in ``skip``,
+    built as optuna's ``RDBStorage`` builds them (tested equal); (trials, n skipped, new last id)."""
+    import sqlalchemy as sa
+    from optuna.distributions import json_to_distribution
+    from optuna.storages._rdb.storage import _create_scoped_session
+    from optuna.trial import FrozenTrial
+
+    m = _rdb_models()
+    T, P, V = m.TrialModel.__table__, m.TrialParamModel.__table__, m.TrialValueModel.__table__
+    UA, SA, IV = (m.TrialUserAttributeModel.__table__, m.TrialSystemAttributeModel.__table__,
+                  m.TrialIntermediateValueModel.__table__)
+    with _create_scoped_session(storage.scoped_session) as session:
+        rows = session.execute(sa.select(T.c.trial_id, T.c.number, T.c.state, T.c.datetime_start,
+                                         T.c.datetime_complete)
+                               .where(T.c.study_id == study_id, T.c.trial_id > last_trial_id)
+                               .order_by(T.c.trial_id)).all()
+        if not rows:
+            return [], 0, last_trial_id
+        last = rows[-1].trial_id
+        load = [r for r in rows if r.number not in skip]
+        by_id = {r.trial_id: {"params": [], "values": {}, "user": {}, "system": {}, "inter": {}} for r in load}
+        ids = list(by_id)
+        for i in range(0, len(ids), 500):
+            chunk = ids[i:i + 500]
+            for r in session.execute(sa.select(P.c.trial_id, P.c.param_id, P.c.param_name, P.c.param_value,
+                                               P.c.distribution_json).where(P.c.trial_id.in_(chunk))):
+                by_id[r.trial_id]["params"].append(r)
+            for r in session.execute(sa.select(V.c.trial_id, V.c.objective, V.c.value, V.c.value_type)
+                                     .where(V.c.trial_id.in_(chunk))):
+                by_id[r.trial_id]["values"][r.objective] = m.TrialValueModel.stored_repr_to_value(r.value,
+                                                                                                 r.value_type)
+            for table, slot in ((UA, "user"), (SA, "system")):
+                for r in session.execute(sa.select(table.c.trial_id, table.c.key, table.c.value_json)
+                                         .where(table.c.trial_id.in_(chunk))):
+                    by_id[r.trial_id][slot][r.key] = json.loads(r.value_json)
+            for r in session.execute(sa.select(IV.c.trial_id, IV.c.step, IV.c.intermediate_value,
+                                               IV.c.intermediate_value_type).where(IV.c.trial_id.in_(chunk))):
+                by_id[r.trial_id]["inter"][r.step] = m.TrialIntermediateValueModel.stored_repr_to_intermediate_value(
+                    r.intermediate_value, r.intermediate_value_type)
+    dists: dict = {}
+
+    def dist(js):
+        d = dists.get(js)
+        if d is None:
+            d = dists[js] = json_to_distribution(js)
+        return d
+
+    out = []
+    for r in load:
+        d = by_id[r.trial_id]
+        params = sorted(d["params"], key=lambda p: p.param_id)
+        values = [d["values"][k] for k in sorted(d["values"])] if d["values"] else None
+        out.append(FrozenTrial(
+            number=r.number, state=r.state, value=None, values=values,
+            datetime_start=_local_naive(r.datetime_start), datetime_complete=_local_naive(r.datetime_complete),
+            params={p.param_name: dist(p.distribution_json).to_external_repr(p.param_value) for p in params},
+            distributions={p.param_name: dist(p.distribution_json) for p in params},
+            user_attrs=d["user"], system_attrs=d["system"], intermediate_values=d["inter"], trial_id=r.trial_id))
+    return out, len(rows) - len(load), last
+
+
+def _local_naive(dt):
+    from datetime import timezone
+
+    return None if dt is None else dt.replace(tzinfo=timezone.utc).astimezone().replace(tzinfo=None)
+
+
+def _rdb_claim(storage, study_id: int, n: int, make_record) -> list[int]:
+    import sqlalchemy as sa
+    from optuna.storages._rdb.storage import _create_scoped_session
+
+    A = _rdb_models().StudySystemAttributeModel.__table__
+    with _create_scoped_session(storage.scoped_session) as session:
+        _rdb_lock_study(session, study_id)
+        keys = session.execute(sa.select(A.c.key).where(A.c.study_id == study_id,
+                                                        A.c.key.like(WORKER_KEY + "%"))).scalars().all()
+        start = 1 + max((int(k[len(WORKER_KEY):]) for k in keys), default=-1)
+        session.execute(sa.insert(A), [{"study_id": study_id, "key": f"{WORKER_KEY}{i}",
+                                        "value_json": json.dumps(make_record(i))} for i in range(start, start + n)])
+    return list(range(start, start + n))
+
+
+def main(argv=None) -> int:
+    """``python -m exodesign.optimize.storage salvage JOURNAL`` — see :func:`salvage_journal`."""
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="python -m exodesign.optimize.storage")
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    sv = sub.add_parser("salvage", help="keep every readable record of a damaged journal (original kept aside)")
+    sv.add_argument("journal")
+    args = ap.parse_args(argv)
+    try:
+        res = salvage_journal(args.journal)
+    except (StorageError, OSError) as e:
+        print(f"error: {e}")
+        return 2
+    print(f"{args.journal}: kept {res['kept']} record(s), dropped {res['dropped']} (lines {res['dropped_lines'][:20]})"
+          + (f"; the damaged original is {res['backup']}" if res["backup"] else ""))
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())

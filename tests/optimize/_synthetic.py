@@ -1,6 +1,7 @@
 """A tiny problem with the Problem interface (fast; no gait data): ZDT1-like, two constraints."""
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass
 
@@ -36,20 +37,27 @@ class SyntheticProblem:
     """F1 = x0, F2 = g (1 − sqrt(x0/g)) (ZDT1, minimised); feasible iff x1 ≤ 0.7 and x0 ≥ 0.05.
 
     ``delay_s`` sleeps per evaluate call; ``nan_share`` makes designs with x2 < nan_share NaN.
+    ``hang_flag``: the first process whose call number exceeds ``hang_after`` creates this file
+    (exclusively), writes its pid into it and then sleeps until it is killed — a worker that is
+    provably alive and mid-generation when a test kills it.
     """
 
-    def __init__(self, n_var=4, n_obj=2, sizes=False, delay_s=0.0, nan_share=0.0):
+    def __init__(self, n_var=4, n_obj=2, sizes=False, delay_s=0.0, nan_share=0.0, hang_flag=None, hang_after=0):
         self.space = SyntheticSpace(n_var, sizes)
         self.objective_names = ("walking_velocity", "running_velocity")[:n_obj]
         self.constraint_names = ("limit.x1", "limit.x0")
         self.delay_s = delay_s
         self.nan_share = nan_share
+        self.hang_flag = hang_flag
+        self.hang_after = hang_after
         self.calls = []          # (B, size_index) of each call
 
     def evaluate(self, X, size_index=None):
         X = np.atleast_2d(np.asarray(X, float))
         B = X.shape[0]
         self.calls.append((B, None if size_index is None else np.array(size_index)))
+        if self.hang_flag is not None and len(self.calls) > self.hang_after:
+            self._maybe_hang()
         if self.delay_s:
             time.sleep(self.delay_s)
         g = 1.0 + 9.0 * X[:, 1:].mean(axis=1)
@@ -65,6 +73,17 @@ class SyntheticProblem:
         G = np.stack([X[:, 1] - 0.7, 0.05 - X[:, 0]], axis=1)
         rest = np.repeat(0.2 + 0.1 * X[:, :1], 6, axis=1)
         return SyntheticEvaluation(F, G, self.objective_names, self.constraint_names, rest)
+
+    def _maybe_hang(self):
+        try:
+            fd = os.open(self.hang_flag, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+        except FileExistsError:
+            return
+        os.write(fd, f"{os.getpid()}\n".encode())
+        os.fsync(fd)
+        os.close(fd)
+        while True:
+            time.sleep(3600)
 
 
 def synthetic_study(name="t", population_size=10, trials=40, seed=1, algorithm="nsga2", objectives=None,

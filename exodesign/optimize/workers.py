@@ -1,0 +1,700 @@
+"""Several processes on one study: the shared-storage mode of the runner (``--workers``, ``exodesign worker``).
+
+Any number of worker processes, on one host or many, optimise one optuna study kept in one
+storage — optuna's relational storage (PostgreSQL for several hosts) or the journal file (one host,
+or a file system every host sees with working ``flock``). Nothing else coordinates them:
+
+* **Each worker runs the single-process loop on its own working copy** (an in-memory optuna
+  study with its own sampler). Before each generation the working copy takes in every trial the
+  other workers stored since it last looked, so the sampler proposes from the shared history
+  (NSGA-II/III: a generation is full once ``population_size`` trials carry it, whoever evaluated
+  them — optuna's own distributed semantics). The generation is evaluated in ONE
+  ``problem.evaluate`` call and told in the working copy, as in :func:`runner.run_study`.
+* **Finished trials only, atomically, never past the budget.** The generation is stored with
+  :meth:`storage.SharedStore.commit`: in one critical section (journal: the journal lock, one
+  append + one fsync; RDB: one transaction holding the study row lock — the lock optuna itself
+  takes to number a trial) the worker counts the evaluated trials stored and adds at most
+  ``budget −`` that many. Trial numbers come from the storage, so they are unique; the stored
+  total is exactly the budget however many workers race for the last slots (a worker whose
+  trials did not fit drops them — at most one generation per worker, evaluated but never stored —
+  and stops). No trial is ever stored RUNNING, so a worker killed at any moment leaves nothing
+  half-written: the generation it was evaluating is simply not there (the journal append is cut
+  back or ignored, the transaction is rolled back when its connection drops), no heartbeat is
+  needed to clean up after it, and the others go on to the budget.
+* **Seeds**: worker *k* samples with ``SeedSequence(seed, spawn_key=(k,))`` (:func:`worker_seed`).
+  Indices come from a registry in the storage (study system attrs ``exodesign:worker:<k>``,
+  claimed atomically like a commit): the k-th worker ever started on the study gets index k, a
+  resumed run's workers get new indices (so new streams), and every record (index, seed, host,
+  pid, times, trials written, status) is in the storage and copied into the run folder's
+  ``run.json`` by the launcher.
+
+Entry points: :func:`run_workers` (``exodesign optimize … --workers N`` / ``--storage postgresql://…``:
+N local processes, then the run folder's ``run.json``; the CLI writes the report from the shared
+storage), :func:`run_worker` (one worker, in this process) and :func:`worker_command`
+(``exodesign worker RUN_DIR_OR_STUDY --storage URL``).
+"""
+from __future__ import annotations
+
+import contextlib
+import logging
+import multiprocessing
+import os
+import signal
+import socket
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import optuna
+
+from . import runner as _r
+from .runner import GenerationRecord, RunResult, _Front, _now, _quiet_optuna
+from .storage import (JOURNAL_NAME, RunFolderLock, SharedStore, StorageError, StorageHandle, default_storage_url,
+                      is_evaluated_trial, is_journal_url, journal_path_of, open_storage, read_run_json, study_names,
+                      write_run_json)
+
+logger = logging.getLogger("exodesign.optimize")
+
+#: Study user attr holding the trial budget the launcher set (workers that are not told one use it).
+BUDGET_ATTR = "exodesign:budget"
+#: How long a worker that found the study just created waits for its creator's signature [s].
+SIGNATURE_WAIT_S = 5.0
+
+
+def worker_seed(base_seed: int, index: int) -> int:
+    """The sampler seed of worker ``index``: ``SeedSequence(base_seed, spawn_key=(index,))`` → uint32."""
+    ss = np.random.SeedSequence(int(base_seed) % (2 ** 63), spawn_key=(int(index),))
+    return int(ss.generate_state(1, dtype=np.uint32)[0])
+
+
+def shown_url(url) -> str:
+    """A storage URL for messages and logs: the password (if any) masked."""
+    if not is_shared_url(url):
+        return str(url)
+    try:
+        from sqlalchemy.engine import make_url
+
+        return make_url(url).render_as_string(hide_password=True)
+    except Exception:  # noqa: BLE001
+        return str(url)
+
+
+def is_shared_url(url) -> bool:
+    """A storage several hosts can share (an RDB URL). The CLI uses the worker mode for these."""
+    return isinstance(url, str) and "://" in url and not is_journal_url(url)
+
+
+# ---- the shared study --------------------------------------------------------------------------
+@dataclass
+class SharedStudy:
+    handle: StorageHandle
+    store: SharedStore
+    persistent: optuna.Study
+    url: str
+    name: str
+    budget: int | None
+    base_seed: int
+    signature: dict
+    created: bool = False
+    notes: list = field(default_factory=list)
+
+
+def open_shared_study(study, problem, url, *, create: bool, must_be_new: bool = False, seed=None, trials=None,
+                      record_budget: bool = False) -> SharedStudy:
+    """Open (or create) the study in a storage several processes share; check its design space.
+
+    ``create``: create it if missing (a race between creators is settled by the storage);
+    ``must_be_new``: refuse a study that exists (a fresh ``optimize``). ``record_budget``: store the
+    trial budget for workers that are not given one. Budget: ``trials`` > the stored one > the study
+    file's.
+    """
+    opt = study.optimizer
+    name = study.name
+    n_obj = len(problem.objective_names)
+    handle = open_storage(url, shared=True)
+    storage = handle.storage
+    try:
+        exists = name in study_names(storage)
+    except Exception as e:  # noqa: BLE001 — unreachable server, bad credentials, …
+        raise StorageError(f"storage {shown_url(url)}: cannot read ({type(e).__name__}: "
+                           f"{str(e).strip().splitlines()[0] if str(e).strip() else e})") from None
+    if must_be_new and exists:
+        raise StorageError(f"storage {shown_url(url)} already holds a study named {name!r}; resume it (--resume) "
+                           "or rename the study")
+    if not exists and not create:
+        raise StorageError(f"nothing to resume: storage {shown_url(url)} holds no study named {name!r}")
+    base_seed = int(opt.seed if seed is None else seed)
+    signature = _r._space_signature(problem)
+    signature.update(algorithm=opt.algorithm, population_size=int(opt.population_size), seed=base_seed)
+    created = False
+    notes = list(handle.notes)
+    with _quiet_optuna():
+        if not exists:
+            try:
+                # journal: the study and its signature in one append, decided under the journal lock;
+                # RDB: two transactions (a kill between them is repaired below)
+                with (handle.backend.locked_batch() if handle.kind == "journal" else contextlib.nullcontext()):
+                    if name not in study_names(storage):
+                        persistent = optuna.create_study(study_name=name, storage=storage,
+                                                         directions=["minimize"] * n_obj)
+                        persistent.set_user_attr("exodesign", signature)
+                        persistent.set_user_attr(BUDGET_ATTR, {"trials": trials if trials is not None else opt.trials})
+                        created = True
+            except optuna.exceptions.DuplicatedStudyError:
+                pass
+            if not created:
+                persistent = optuna.load_study(study_name=name, storage=storage)
+        else:
+            persistent = optuna.load_study(study_name=name, storage=storage)
+    if not created:
+        deadline = time.monotonic() + SIGNATURE_WAIT_S
+        while "exodesign" not in persistent.user_attrs and time.monotonic() < deadline:
+            if persistent.get_trials(deepcopy=False):
+                break                            # has trials: not one being created right now
+            time.sleep(0.1)                      # its creator is between create_study and set_user_attr
+        if "exodesign" not in persistent.user_attrs and not persistent.get_trials(deepcopy=False):
+            # created, then killed before its signature was written (RDB: two transactions): adopt it
+            persistent.set_user_attr("exodesign", signature)
+            msg = (f"study {name!r} in {shown_url(url)} had no exodesign signature and no trials (its creator was killed "
+                   "right after creating it); adopted it")
+            logger.warning(msg)
+            notes.append(msg)
+        _r._check_signature(persistent, signature, n_obj, shown_url(url))
+        stored_seed = persistent.user_attrs["exodesign"].get("seed")
+        if seed is None and stored_seed is not None:
+            base_seed = int(stored_seed)          # the run's seed, not this copy of the study file's
+    stored_budget = persistent.user_attrs.get(BUDGET_ATTR, {}).get("trials") if not created else None
+    if trials is not None:
+        budget = int(trials)
+    elif stored_budget is not None and not record_budget:
+        budget = int(stored_budget)
+    else:
+        budget = opt.trials
+    if record_budget and not created and stored_budget != budget:
+        persistent.set_user_attr(BUDGET_ATTR, {"trials": budget})
+    return SharedStudy(handle, SharedStore(handle, persistent._study_id), persistent, url, name, budget, base_seed,
+                       signature, created, notes)
+
+
+def handle_notes(handle: StorageHandle) -> list[str]:
+    """What opening and writing the storage had to repair (partial records, stale locks)."""
+    backend = handle.backend
+    return list(handle.notes) + list(getattr(backend, "notes", [])) + list(getattr(getattr(backend, "_lock", None),
+                                                                                  "notes", []))
+
+
+# ---- one worker --------------------------------------------------------------------------------
+@dataclass
+class WorkerResult:
+    """What one worker did (picklable: sent back from a child process)."""
+
+    index: int
+    seed: int                      # its sampler seed (worker_seed(base_seed, index))
+    base_seed: int
+    study_name: str
+    storage_url: str
+    n_written: int = 0             # trials this worker stored
+    n_dropped: int = 0             # evaluated but not stored: the budget was full when it committed
+    n_trials: int = 0              # evaluated trials in the study when it stopped (all workers)
+    n_feasible: int = 0
+    generations: list = field(default_factory=list)   # GenerationRecord per own generation
+    wall_s: float = 0.0
+    stopped_by: str = "trials"     # "trials" | "time"
+    status: str = "completed"      # "completed" | "interrupted" | "failed"
+    host: str = ""
+    pid: int = 0
+    error: str | None = None
+    notes: list = field(default_factory=list)
+    #: wall time per phase [s]: setup (open, register, first sync, warm the sampler), generate (ask,
+    #: evaluate, tell in the working copy), commit (the atomic store), sync (others' new trials)
+    timings: dict = field(default_factory=lambda: {"setup": 0.0, "generate": 0.0, "commit": 0.0, "sync": 0.0})
+
+    def record(self) -> dict:
+        d = asdict(self)
+        d.pop("generations")
+        d["n_generations"] = len(self.generations)
+        return d
+
+
+def _worker_record(index, seed, base_seed, status="running", **extra) -> dict:
+    return {"index": index, "seed": seed, "base_seed": base_seed, "host": socket.gethostname(), "pid": os.getpid(),
+            "started_at": _now(), "status": status, **extra}
+
+
+def run_worker(study, problem, storage_url, *, index: int | None = None, seed: int | None = None,
+               trials: int | None = None, time_budget_s: float | None = None, progress=False, create: bool = True,
+               shared: SharedStudy | None = None, t0: float | None = None,
+               threads: int | None = None) -> WorkerResult:
+    """One worker on the study in ``storage_url``, in this process, until the budget is stored.
+
+    ``index``: a registry index already claimed for this process (the launcher's); ``None`` claims
+    the next one. ``seed`` (default: the run's) is the base seed; the sampler gets
+    :func:`worker_seed`. ``trials``: the total budget (default: the one the launcher stored, else
+    the study file's); ``time_budget_s``: this worker's wall time, checked before each generation.
+    ``create``: create the study if it is not in the storage yet. ``threads``: the evaluator's
+    numba threads in this process (default: numba's, all cores; the launcher gives each of its N
+    workers cores // N so they do not oversubscribe the machine).
+    """
+    t0 = time.perf_counter() if t0 is None else t0
+    if threads is not None:
+        _set_threads(threads)
+    opt = study.optimizer
+    if shared is None:
+        shared = open_shared_study(study, problem, storage_url, create=create, seed=seed, trials=trials)
+    budget = shared.budget if trials is None else int(trials)
+    time_budget = opt.time_budget_s if time_budget_s is None else float(time_budget_s)
+    if budget is None and time_budget is None:
+        raise ValueError("give a trials budget, a time budget or both")
+    store = shared.store
+    base_seed = shared.base_seed
+    if index is None:
+        index = store.claim_workers(1, lambda k: _worker_record(k, worker_seed(base_seed, k), base_seed))[0]
+    else:
+        store.set_worker_record(index, _worker_record(index, worker_seed(base_seed, index), base_seed))
+    sampler_seed = worker_seed(base_seed, index)
+    res = WorkerResult(index=index, seed=sampler_seed, base_seed=base_seed, study_name=shared.name,
+                       storage_url=shared.url, host=socket.gethostname(), pid=os.getpid(), notes=list(shared.notes))
+    pop_size = int(opt.population_size)
+    n_obj = len(problem.objective_names)
+    variables, sizes, dists = _r._search_space(problem)
+    constraint_names = list(problem.constraint_names)
+    front = _Front(n_obj, _r.study_reference_point(study))
+    sampler = _r.make_sampler(opt.algorithm, pop_size, sampler_seed, dists)
+    with _quiet_optuna():
+        work = optuna.create_study(directions=["minimize"] * n_obj, sampler=sampler)
+    own: set[int] = set()
+    state = {"n_eval": 0, "n_feasible": 0, "gen": 0}
+
+    def take_in() -> None:
+        t_sync = time.perf_counter()
+        new, n_own = store.new_trials(own)
+        state["n_eval"] += n_own                   # own trials: stored finished, already in the working copy
+        foreign, feasible = [], []
+        for t in new:
+            if not is_evaluated_trial(t):
+                continue                      # a plain optuna client's trial, or one failed after a kill
+            state["n_eval"] += 1
+            state["gen"] = max(state["gen"], 1 + int(t.user_attrs.get("generation", -1)))
+            if _r._is_feasible(t):
+                feasible.append(t.values)
+            foreign.append(t)
+        state["n_feasible"] += len(feasible)
+        front.add(np.asarray(feasible, dtype=float).reshape(-1, n_obj))
+        if foreign:
+            work.add_trials(foreign)
+        res.timings["sync"] += time.perf_counter() - t_sync
+
+    bar = None
+    status = "failed"
+    try:
+        take_in()
+        _r._warm_ga_sampler(sampler, work)
+        res.timings["setup"] = time.perf_counter() - t0
+        logger.info("worker %d (seed %d): study %r, %s, population %d, %d trial(s) stored, budget %s trials / %s s, "
+                    "storage %s", index, sampler_seed, shared.name, opt.algorithm, pop_size, state["n_eval"], budget,
+                    time_budget, shown_url(shared.url))
+        bar = _r.make_progress(progress, budget, initial=min(state["n_eval"], budget or 0), desc=f"{shared.name}#{index}")
+        while True:
+            if budget is not None and state["n_eval"] >= budget:
+                res.stopped_by = "trials"
+                break
+            if time_budget is not None and time.perf_counter() - t0 >= time_budget:
+                res.stopped_by = "time"
+                break
+            B = pop_size if budget is None else min(pop_size, budget - state["n_eval"])
+            gen = state["gen"]
+            before = state["n_eval"]
+            n_work = len(work.get_trials(deepcopy=False))
+            t_gen = time.perf_counter()
+            rec = _r._generation(work, problem, B, gen, variables, sizes, constraint_names, front, n_obj,
+                                 extra_attrs={"worker": index})
+            mine = work.get_trials(deepcopy=False)[n_work:]
+            t_commit = time.perf_counter()
+            res.timings["generate"] += t_commit - t_gen
+            numbers = store.commit(mine, budget)
+            res.timings["commit"] += time.perf_counter() - t_commit
+            own.update(numbers)
+            res.n_written += len(numbers)
+            res.n_dropped += len(mine) - len(numbers)
+            if len(numbers) < len(mine):
+                logger.info("worker %d: the budget filled while generation %d was evaluated; %d of its %d designs "
+                            "stored, %d dropped", index, gen, len(numbers), len(mine), len(mine) - len(numbers))
+            state["n_feasible"] += sum(_r._is_feasible(mine[i]) for i in range(len(numbers)))
+            take_in()
+            state["gen"] = max(state["gen"], gen + 1)
+            record = GenerationRecord(generation=gen, evaluations=state["n_eval"] - before,
+                                      trials_total=state["n_eval"], feasible=rec["feasible"],
+                                      feasible_total=state["n_feasible"], hypervolume=front.hypervolume,
+                                      best=front.best, wall_s=time.perf_counter() - t0)
+            res.generations.append(record)
+            bar.update(record)
+            if len(numbers) < len(mine):
+                res.stopped_by = "trials"
+                break
+        status = "completed"
+    except KeyboardInterrupt:
+        status = "interrupted"
+        raise
+    except BaseException as e:
+        res.error = f"{type(e).__name__}: {e}"[:500]
+        raise
+    finally:
+        if bar is not None:
+            bar.close()
+        res.status = status
+        res.n_trials = state["n_eval"]
+        res.n_feasible = state["n_feasible"]
+        res.wall_s = round(time.perf_counter() - t0, 3)
+        res.timings = {k: round(v, 3) for k, v in res.timings.items()}
+        res.notes += [n for n in handle_notes(shared.handle) if n not in res.notes]
+        with contextlib.suppress(Exception):      # best effort: the storage may be what failed
+            entry = store.worker_records().get(index, {})
+            entry.update(res.record())
+            entry["stopped_at"] = _now()
+            store.set_worker_record(index, entry)
+    logger.info("worker %d: stored %d trial(s), dropped %d, study has %d, stopped by %s in %.1f s", index,
+                res.n_written, res.n_dropped, res.n_trials, res.stopped_by, res.wall_s)
+    return res
+
+
+def _set_threads(threads: int) -> None:
+    try:
+        import numba
+
+        numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
+    except Exception as e:  # noqa: BLE001 — no numba / threading layer already fixed: not fatal
+        logger.debug("cannot set numba threads: %s", e)
+
+
+# ---- N workers on this host, and the run folder --------------------------------------------------
+def _child(conn, kwargs) -> None:
+    """A worker process (forked by :func:`run_workers`): run, send the WorkerResult back."""
+    signal.signal(signal.SIGTERM, signal.default_int_handler)   # terminate() → KeyboardInterrupt → clean exit
+    try:
+        res = run_worker(**kwargs)
+        conn.send(res)
+    except KeyboardInterrupt:
+        conn.send(("interrupted", None))
+    except BaseException as e:  # noqa: BLE001
+        conn.send(("failed", f"{type(e).__name__}: {e}"[:1000]))
+        logger.error("worker %s failed: %s: %s", kwargs.get("index"), type(e).__name__, e)
+    finally:
+        conn.close()
+
+
+def _mp_context():
+    """``forkserver`` (POSIX) else ``spawn`` — never a plain ``fork`` of this process: numba's OpenMP
+    threading layer (used once the problem has been evaluated) aborts a forked child. The fork
+    server is a fresh process with exodesign imported once (children start in milliseconds); the
+    study and the problem are pickled to each child (≈ 3 MB for the default population)."""
+    methods = multiprocessing.get_all_start_methods()
+    if "forkserver" in methods:
+        ctx = multiprocessing.get_context("forkserver")
+        ctx.set_forkserver_preload(["exodesign.optimize.workers"])
+        return ctx
+    return multiprocessing.get_context("spawn")
+
+
+def run_workers(study, problem, run_dir, *, storage_url=None, workers: int = 1, resume: bool = False,
+                seed: int | None = None, trials: int | None = None, time_budget_s: float | None = None,
+                progress=None) -> RunResult:
+    """Optimise with ``workers`` processes on this host on a shared storage; write ``run.json``.
+
+    The storage is ``storage_url`` (or ``study.storage``; neither → the embedded journal
+    ``run_dir/study.journal``). Other hosts may join with :func:`worker_command` at any time.
+    Returns when the budget is stored (or every worker stopped on time) — a
+    :class:`~exodesign.optimize.runner.RunResult` over the whole shared study, for the report.
+    ``workers == 1`` runs the worker in this process.
+
+    Raises :class:`StorageError` as :func:`runner.run_study` does (fresh run on an existing one,
+    nothing to resume, changed design space, folder in use by a single-process run), and when the
+    workers all ended before the budget was stored (after writing ``run.json``: ``failed``).
+    """
+    if workers < 1:
+        raise ValueError("workers must be ≥ 1")
+    t0 = time.perf_counter()
+    started_at = _now()
+    opt = study.optimizer
+    base_seed = int(opt.seed if seed is None else seed)
+    run_dir = Path(run_dir)
+    name = study.name
+    lock = RunFolderLock(run_dir, shared=True).acquire()
+    info = session = None
+    try:
+        info = read_run_json(run_dir)
+        url = storage_url or study.storage
+        if url is None and resume and info and info.get("storage_url") and not info.get("embedded", False):
+            url = info["storage_url"]
+        embedded = url is None
+        if embedded:
+            url = default_storage_url(run_dir)
+        embedded_path = run_dir / JOURNAL_NAME
+        if not resume:
+            if info is not None or (embedded_path.exists() and embedded_path.stat().st_size > 0):
+                raise StorageError(f"{run_dir}: already holds a run (study {info.get('study_name', name) if info else name!r});"
+                                   " resume it (resume=True, --resume) or choose another run folder")
+        elif info is not None and not info.get("embedded", False) and info.get("storage_url") not in (None, url):
+            raise StorageError(f"{run_dir}: the run used storage {shown_url(info['storage_url'])}, not {shown_url(url)}")
+        if resume and is_journal_url(url) and not journal_path_of(url).exists():
+            raise StorageError(f"nothing to resume: {journal_path_of(url)} does not exist")
+        shared = open_shared_study(study, problem, url, create=not resume, must_be_new=not resume, seed=seed,
+                                   trials=trials if trials is not None else opt.trials, record_budget=True)
+        base_seed = shared.base_seed
+        budget = shared.budget
+        time_budget = opt.time_budget_s if time_budget_s is None else float(time_budget_s)
+        if budget is None and time_budget is None:
+            raise ValueError("give a trials budget, a time budget or both")
+        store = shared.store
+        resumed_from = store.n_evaluated() if resume else 0
+        indices = store.claim_workers(workers, lambda k: _worker_record(k, worker_seed(base_seed, k), base_seed,
+                                                                        status="starting"))
+        session = {"started_at": started_at, "stopped_at": None, "resumed_from": resumed_from if resume else None,
+                   "mode": "workers", "workers": [{"index": k, "seed": worker_seed(base_seed, k)} for k in indices],
+                   "trials_done": resumed_from, "status": "running", "notes": list(shared.notes)}
+        info = _r._run_info(info, name, url, embedded, opt.algorithm, int(opt.population_size), base_seed, budget,
+                            time_budget)
+        info.update(mode="workers", seed_derivation="numpy.random.SeedSequence(seed, spawn_key=(worker_index,))")
+        info["sessions"].append(session)
+        info.update(status="running", trials_done=resumed_from, stopped_at=None)
+        write_run_json(run_dir, info)
+        logger.info("%s: %s study %r with %d worker(s) %s, budget %s trials, storage %s", run_dir,
+                    "resuming" if resume else "starting", name, workers, indices, budget, shown_url(url))
+
+        kwargs = dict(study=study, problem=problem, storage_url=url, seed=base_seed, trials=budget,
+                      time_budget_s=time_budget)
+        results, failures = [], []
+        if workers == 1:
+            results.append(run_worker(index=indices[0], progress=progress, shared=shared, t0=t0, **kwargs))
+        else:
+            results, failures = _run_children(shared, indices, kwargs, progress, budget)
+        n_done = store.n_evaluated()
+        wall = time.perf_counter() - t0
+        complete = budget is not None and n_done >= budget
+        stopped_by = "trials" if complete else ("time" if results and all(r.stopped_by == "time" for r in results)
+                                                and not failures else "workers")
+        notes = list(session["notes"])
+        notes += [n for n in handle_notes(shared.handle) if n not in notes]
+        for r in results:
+            notes += [n for n in r.notes if n not in notes]
+        for k, why in failures:
+            notes.append(f"worker {k} {why}; the generation it was evaluating was not stored")
+        status = "completed" if complete or stopped_by == "time" else "failed"
+        by_index = {r.index: r for r in results}
+        session.update(stopped_at=_now(), trials_done=n_done, status=status, stopped_by=stopped_by,
+                       wall_s=round(wall, 3), notes=notes,
+                       workers=[{"index": k, "seed": worker_seed(base_seed, k),
+                                 **({kk: v for kk, v in by_index[k].record().items()
+                                     if kk in ("n_written", "n_dropped", "wall_s", "status", "stopped_by", "pid", "host", "timings")}
+                                    if k in by_index else {"status": dict(failures).get(k, "unknown")})}
+                                for k in indices])
+        with _quiet_optuna():
+            result_study = optuna.load_study(study_name=name, storage=shared.handle.storage)
+        everything, _ = SharedStore(shared.handle, result_study._study_id).new_trials()   # the fast reader
+        evaluated = [t for t in everything if is_evaluated_trial(t)]
+        n_feasible = sum(_r._is_feasible(t) for t in evaluated)
+        info.update(status=status, stopped_at=session["stopped_at"], trials_done=n_done, n_feasible=n_feasible,
+                    stopped_by=stopped_by, workers_registry=[dict(v, index=k) for k, v in store.worker_records().items()])
+        write_run_json(run_dir, info)
+        if status == "failed":
+            raise StorageError(f"{run_dir}: the workers ended before the budget was stored ({n_done} of {budget} "
+                               f"trials): {'; '.join(notes[-len(failures):]) if failures else 'see run.json'}; "
+                               "resume with --resume")
+        gens = sorted((g for r in results for g in r.generations), key=lambda g: g.wall_s)
+        logger.info("%s: %d trial(s) (%d feasible) in %.1f s with %d worker(s), stopped by %s", run_dir, n_done,
+                    n_feasible, wall, workers, stopped_by)
+        return RunResult(study_name=name, storage_url=url, study=result_study, n_trials=n_done, n_feasible=n_feasible,
+                         wall_time_s=wall, generations=gens, status=status, stopped_by=stopped_by, seed=base_seed,
+                         resumed_from=resumed_from, run_dir=run_dir, reference_point=_r.study_reference_point(study),
+                         notes=notes)
+    except BaseException as e:
+        if session is not None and info is not None and session.get("status") == "running":
+            st = "interrupted" if isinstance(e, KeyboardInterrupt) else "failed"
+            session.update(stopped_at=_now(), status=st, error=f"{type(e).__name__}: {e}"[:500])
+            info.update(status=st, stopped_at=session["stopped_at"])
+            with contextlib.suppress(OSError, StorageError):
+                write_run_json(run_dir, info)
+        raise
+    finally:
+        lock.release()
+
+
+def _run_children(shared: SharedStudy, indices, kwargs, progress, budget):
+    """One process per index (see :func:`_mp_context`); wait; (results, [(index, why)]) — a killed
+    child is a failure, the others go on."""
+    ctx = _mp_context()
+    procs = {}
+    for k in indices:
+        recv, send = ctx.Pipe(duplex=False)
+        threads = max(1, (os.cpu_count() or 1) // len(indices))
+        p = ctx.Process(target=_child, args=(send, dict(kwargs, index=k, progress=False, threads=threads)),
+                        name=f"exodesign-worker-{k}", daemon=False)
+        p.start()
+        send.close()
+        procs[k] = (p, recv)
+    bar = _r.make_progress(progress, budget, desc=shared.name)
+    counter = _progress_counter(shared) if bar.enabled else None
+    results, failures = [], []
+    shown = 0
+    try:
+        pending = dict(procs)
+        while pending:
+            for k, (p, recv) in list(pending.items()):
+                msg = None
+                if recv.poll(0):
+                    with contextlib.suppress(EOFError, OSError):
+                        msg = recv.recv()
+                if msg is None and p.is_alive():
+                    continue
+                p.join(timeout=30)
+                if isinstance(msg, WorkerResult):
+                    results.append(msg)
+                elif isinstance(msg, tuple):
+                    failures.append((k, f"{msg[0]}" + (f" ({msg[1]})" if msg[1] else "")))
+                else:
+                    code = p.exitcode
+                    why = (f"was killed by signal {-code} ({signal.Signals(-code).name})" if code is not None and code < 0
+                           else f"exited with code {code}")
+                    failures.append((k, why))
+                    logger.warning("worker %d %s; the others go on", k, why)
+                del pending[k]
+            if pending:
+                if bar.enabled:
+                    n = counter()
+                    if n > shown:
+                        bar._bar.update(n - shown)
+                        shown = n
+                    time.sleep(0.5)
+                else:
+                    time.sleep(0.05)
+    except KeyboardInterrupt:
+        # Ctrl-C reached the children too (one process group); a SIGINT sent to this process alone
+        # did not: after a moment they get SIGTERM (→ KeyboardInterrupt in the child), then SIGKILL.
+        for grace, stop in ((3.0, signal.SIGTERM), (10.0, signal.SIGKILL)):
+            deadline = time.monotonic() + grace
+            for p, _ in procs.values():
+                p.join(timeout=max(0.0, deadline - time.monotonic()))
+            for p, _ in procs.values():
+                if p.is_alive():
+                    with contextlib.suppress(OSError):
+                        os.kill(p.pid, stop)
+        for p, _ in procs.values():
+            p.join()
+        raise
+    finally:
+        bar.close()
+        for _, recv in procs.values():
+            recv.close()
+    return results, failures
+
+
+def _progress_counter(shared: SharedStudy):
+    """A cheap "trials stored so far" for the launcher's bar (it must not compete with its workers).
+
+    RDB: one COUNT query. Journal: the trial records appended since the last look, counted in the
+    raw bytes (exodesign writes each trial as one ``{"op_code":4,…}`` line), not replayed."""
+    if shared.handle.kind != "journal":
+        return shared.store.n_evaluated
+    path = shared.handle.backend.file_path
+    state = {"pos": 0, "n": 0, "tail": b""}
+
+    def count() -> int:
+        with open(path, "rb") as f:
+            f.seek(state["pos"])
+            data = state["tail"] + f.read()
+            state["pos"] = f.tell()
+        *lines, state["tail"] = data.split(b"\n")
+        state["n"] += sum(1 for x in lines if x.startswith(b'{"op_code":4,'))
+        return state["n"]
+
+    return count
+
+
+def workers_mode(run_dir, storage_url, workers: int | None, resume: bool) -> int | None:
+    """How many workers ``exodesign optimize`` should start, or None for the single-process runner.
+
+    ``--workers N`` → N; an RDB storage (``--storage postgresql://…`` or the study's ``storage``) →
+    1 (so other hosts can join with ``exodesign worker``); ``--resume`` of a run started with
+    workers → 1; otherwise (the embedded journal, no ``--workers``) None: ``run_study``."""
+    if workers is not None:
+        return int(workers)
+    if is_shared_url(storage_url):
+        return 1
+    if resume:
+        try:
+            info = read_run_json(run_dir) or {}
+        except StorageError:
+            info = {}
+        if info.get("mode") == "workers":
+            return 1
+    return None
+
+
+# ---- `exodesign worker RUN_DIR_OR_STUDY --storage URL` ------------------------------------------
+def resolve_worker_target(target, storage_url=None):
+    """(study, problem, storage URL, run folder or None) for ``exodesign worker TARGET``.
+
+    TARGET is a run folder (its ``run.json`` names the storage and ``study.resolved.yaml`` the
+    study) or a study file (its ``storage`` field, or ``--storage``; with neither, the run folder
+    the study writes to — ``output``, else ``runs/<name>`` — if it holds a run).
+    """
+    from ..errors import InputError
+    from ..study import load_study
+    from .setup import build_problem
+
+    target = Path(target)
+    if target.is_dir():
+        info = read_run_json(target)
+        if info is None:
+            raise InputError(str(target), None, "not a run folder (no run.json) and not a study file")
+        study_file = target / "study.resolved.yaml"
+        if not study_file.exists():
+            raise InputError(str(study_file), None, "file not found: the run folder has no resolved study")
+        study, folder = load_study(study_file)
+        url = info.get("storage_url")
+        if storage_url is not None and storage_url != url:
+            if not info.get("embedded", False):
+                raise InputError(str(target), "--storage", f"the run uses storage {shown_url(url)}, not {shown_url(storage_url)}")
+            url = storage_url
+        if info.get("embedded", False) and is_journal_url(url) and not journal_path_of(url).exists():
+            url = default_storage_url(target)        # the folder was moved: the journal moved with it
+        problem = build_problem(study, folder, str(study_file))
+        return study, problem, url, target
+    if not target.exists():
+        raise InputError(str(target), None, "file not found")
+    study, folder = load_study(target)
+    url = storage_url or study.storage
+    run_dir = None
+    if url is None:
+        run_dir = Path(study.output) if study.output else Path("runs") / study.name
+        if study.output and not run_dir.is_absolute():
+            run_dir = folder / run_dir
+        info = read_run_json(run_dir) if run_dir.is_dir() else None
+        if info is None:
+            raise InputError(str(target), "--storage", "give the shared storage (e.g. --storage postgresql://…) or "
+                                                       f"the run folder; {run_dir} holds no run")
+        url = info["storage_url"]
+    problem = build_problem(study, folder, str(target))
+    return study, problem, url, run_dir
+
+
+def worker_command(target, storage_url=None, *, trials: int | None = None, time_budget_s: float | None = None,
+                   progress=None, echo=print) -> int:
+    """``exodesign worker RUN_DIR_OR_STUDY [--storage URL] [--trials N] [--quiet]``: one more worker.
+
+    Joins (or, on a storage that has none yet, creates) the study and works until its budget is
+    stored, then prints one line. Returns the exit code (0). Errors are :class:`ExodesignError`.
+    """
+    study, problem, url, run_dir = resolve_worker_target(target, storage_url)
+    lock = RunFolderLock(run_dir, shared=True).acquire() if run_dir is not None and Path(run_dir).is_dir() else None
+    try:
+        res = run_worker(study, problem, url, trials=trials, time_budget_s=time_budget_s, progress=progress,
+                         create=True)
+    finally:
+        if lock is not None:
+            lock.release()
+    budget = "" if res.n_trials is None else f"; the study holds {res.n_trials} evaluated trials"
+    echo(f"worker {res.index} (seed {res.seed}): stored {res.n_written} trial(s)"
+         + (f", dropped {res.n_dropped} (budget full)" if res.n_dropped else "") + budget
+         + f" ({res.n_feasible} feasible), stopped by {res.stopped_by}")
+    return 0

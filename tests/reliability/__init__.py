@@ -1,0 +1,1 @@
+"""Reliability suite: many workers on one study, kills, damaged storages (see docs/workers.md)."""

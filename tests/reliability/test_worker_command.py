@@ -1,0 +1,131 @@
+"""`exodesign worker RUN_DIR_OR_STUDY --storage URL`: processes that join a run (other hosts), the
+run folder's report from the shared storage, and the refusals."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+from collections import Counter
+
+import pandas as pd
+import pytest
+import yaml
+
+from exodesign.optimize.storage import RunFolderLock, StorageError
+from exodesign.optimize.workers import resolve_worker_target, worker_command
+
+from ._helpers import (ENV, REPO, assert_complete_exactly_once, brute_force_pareto, child, count_stored,
+                       stored_trials, wait_for)
+
+pytestmark = pytest.mark.slow
+
+
+def test_workers_join_a_running_launcher(tmp_path, shared_storage):
+    """A launcher with 2 local workers + 2 separate worker processes (as on other hosts) on one study."""
+    kind, url = shared_storage
+    run = tmp_path / "run"
+    # 2 launcher workers × 10 designs per 0.1 s sleep: ≤ 200 trials/s alone, so 2000 trials leave the
+    # joiners ≥ 9 s to start and take part
+    budget = 2000
+    st = ["--storage", url] if url else ["--storage", f"journal:{run / 'study.journal'}"]
+    p = child("launch", run, "--workers", 2, "--trials", budget, "--pop", 10, "--delay", 0.1,
+              *(["--storage", url] if url else []))
+    try:
+        wait_for(lambda: count_stored(run, url) >= 20, 90, "the launcher's first trials", p)
+        joiners = [child("worker", *st, "--pop", 10, "--delay", 0.1, "--trials", budget) for _ in range(2)]
+        outs = [json.loads(j.communicate(timeout=180)[0].strip().splitlines()[-1]) for j in joiners]
+        out, err = p.communicate(timeout=180)
+    finally:
+        for q in [p]:
+            if q.poll() is None:
+                os.killpg(q.pid, signal.SIGKILL)
+    assert p.returncode == 0, err[-2000:]
+    trials = stored_trials(run, url)
+    assert_complete_exactly_once(trials, budget)
+    by = Counter(t.user_attrs["worker"] for t in trials)
+    assert sorted(o["index"] for o in outs) == [2, 3]                  # registry order: launcher's 0, 1 first
+    assert all(by[o["index"]] == o["n_written"] for o in outs)
+    assert sum(o["n_written"] for o in outs) > 0                       # the joiners did work
+    info = json.loads((run / "run.json").read_text())
+    assert sorted(r["index"] for r in info["workers_registry"]) == [0, 1, 2, 3]
+
+
+def _small_study(tmp_path, trials=300):
+    d = yaml.safe_load((REPO / "studies" / "default.yaml").read_text())
+    d.update(name="joinme")
+    d["optimizer"].update(trials=trials, population_size=50, polish="none")
+    path = tmp_path / "study.yaml"
+    path.write_text(yaml.safe_dump(d))
+    return path
+
+
+_LAUNCH = """
+import sys, json
+from pathlib import Path
+from exodesign.study import load_study
+from exodesign.optimize.setup import build_problem
+from exodesign.optimize.workers import run_workers
+from exodesign.report.optimize_report import write_resolved_study, write_run_folder
+path, run_dir, workers = Path(sys.argv[1]), Path(sys.argv[2]), int(sys.argv[3])
+study, folder = load_study(path)
+problem = build_problem(study, folder, str(path))
+write_resolved_study(run_dir, study, path)          # what `exodesign optimize` does first
+res = run_workers(study, problem, run_dir, workers=workers, progress=False)
+meta = write_run_folder(run_dir, study, path, problem, res.study, seed=study.optimizer.seed,
+                        storage_url=res.storage_url, command="test", status="done", make_figures=False)
+print(json.dumps({"n_trials": res.n_trials, "n_feasible": res.n_feasible}))
+"""
+
+
+def test_worker_on_a_run_folder_then_the_report(tmp_path):
+    """Real problem: a 2-worker run, then `exodesign worker RUN_DIR --trials N` continues the same
+    study from another process; `exodesign report` rebuilds everything from the shared storage."""
+    study_file = _small_study(tmp_path, trials=300)
+    run = tmp_path / "run"
+    r = subprocess.run([sys.executable, "-c", _LAUNCH, str(study_file), str(run), "2"], cwd=REPO, env=ENV,
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert json.loads(r.stdout.strip().splitlines()[-1])["n_trials"] == 300
+    assert len(pd.read_parquet(run / "trials.parquet")) == 300
+    # another process joins through the run folder (study from study.resolved.yaml, storage from run.json)
+    r = subprocess.run([sys.executable, "-m", "exodesign.cli", "worker", str(run), "--trials", "450", "--quiet"],
+                       cwd=tmp_path, env=ENV, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "worker 2 (seed" in r.stdout and "stored 150 trial(s)" in r.stdout, r.stdout
+    trials = stored_trials(run, None, name="joinme")
+    assert len(trials) == 450 and sorted(t.number for t in trials) == list(range(450))
+    from exodesign.report.optimize_report import report_from_run_dir
+
+    report_from_run_dir(run, make_figures=False)
+    table = pd.read_parquet(run / "trials.parquet")
+    assert len(table) == 450
+    both = set(pd.read_csv(run / "pareto_both.csv")["number"].astype(int))
+    assert both == brute_force_pareto(trials)
+
+
+def test_worker_targets_and_refusals(tmp_path):
+    study_file = _small_study(tmp_path)
+    # a study file with neither --storage nor a run in its run folder: says what to give
+    with pytest.raises(Exception, match="give the shared storage"):
+        resolve_worker_target(study_file)
+    # a study file + explicit storage: works (creates the study on a new storage)
+    study, problem, url, run_dir = resolve_worker_target(study_file, f"journal:{tmp_path / 'x.journal'}")
+    assert url.endswith("x.journal") and run_dir is None and study.name == "joinme"
+    # a folder that is not a run
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(Exception, match="not a run folder"):
+        resolve_worker_target(tmp_path / "empty")
+    # a run folder in use by a single-process run: workers may not join it
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "run.json").write_text(json.dumps({"study_name": "joinme", "storage_url": f"journal:{run}/study.journal",
+                                              "embedded": True}))
+    from exodesign.report.optimize_report import write_resolved_study
+    from exodesign.study import load_study
+
+    write_resolved_study(run, load_study(study_file)[0], study_file)
+    with RunFolderLock(run):
+        with pytest.raises(StorageError, match="single-process exodesign run"):
+            worker_command(run, trials=10, progress=False)
