@@ -10,8 +10,9 @@ on its last line:
   time of the whole call (fork, setup, loop, every worker's sync, the final reload);
 * ``postgres``: the same on PostgreSQL (``--postgres URL``, ``EXODESIGN_BENCH_POSTGRES_URL``, or a
   throwaway cluster started here when Debian's server binaries are installed; ``null`` if none);
-* ``evaluator``: per population size n (n subjects walking + n running, resampled from the default
-  population): ``s_per_design`` and ``us_per_design_subject`` of one ``problem.evaluate`` call on
+* ``evaluator``: per population size n (n subjects resampled from the default population, each
+  evaluated walking and running: ``subjects`` = 2n gait cycles): ``s_per_design`` and
+  ``us_per_design_subject`` (per design and gait cycle) of one ``problem.evaluate`` call on
   ``--population`` designs (best of 3, after a warm-up) — linear growth means a constant
   ``us_per_design_subject``;
 * ``cpu_cores``, ``designs``, ``population_size``, ``subjects``.
@@ -117,8 +118,9 @@ def evaluator_cost(n: int, population_size: int) -> dict:
         best = min(best, time.perf_counter() - t)
     out = {"subjects": int(subjects), "s_per_call": round(best, 5), "s_per_design": best / population_size,
            "us_per_design_subject": round(1e6 * best / population_size / subjects, 3)}
-    print(f"evaluator n={n:5d} per gait ({subjects} subjects): {best * 1e3:8.1f} ms per {population_size} designs, "
-          f"{out['us_per_design_subject']:.2f} µs per design·subject", flush=True)
+    print(f"evaluator: population of {n:5d} subjects ({n} walking + {n} running = {subjects} gait cycles): "
+          f"{best * 1e3:8.1f} ms per {population_size} designs, {out['us_per_design_subject']:.2f} µs per design·cycle",
+          flush=True)
     return out
 
 

@@ -296,7 +296,10 @@ def optimize(study_file, out, resume, seed, trials, storage_url, workers, quiet)
         if not resume and run_dir.exists() and (run_dir / "run.json").exists():
             raise InputError(str(run_dir), "--out", "already holds a run; continue it with --resume or choose "
                                                     "another folder")
-        if not (run_dir / "study.resolved.yaml").exists():
+        overrides = {k: v for k, v in (("trials", trials), ("seed", seed)) if v is not None}
+        if overrides:      # the study as searched: the report and the resolved file show the budget and seed used
+            study = study.model_copy(update={"optimizer": study.optimizer.model_copy(update=overrides)})
+        if overrides or not (run_dir / "study.resolved.yaml").exists():
             # first: a run killed before it ends can still be reported (exodesign report)
             run_dir.mkdir(parents=True, exist_ok=True)
             write_resolved_study(run_dir, study, study_file)

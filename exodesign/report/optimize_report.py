@@ -169,6 +169,32 @@ def resolved_study_dict(study, study_dir=None) -> dict:
     return d
 
 
+#: What the report shows of each worker's registry record.
+WORKER_FIELDS = ("index", "host", "pid", "seed", "status", "n_written", "n_dropped", "started_at", "stopped_at")
+
+
+def _worker_registry(optuna_study) -> list[dict]:
+    """The workers that worked on the study (read from the storage at the time of the report), or []."""
+    from ..optimize.storage import WORKER_KEY
+
+    attrs = optuna_study._storage.get_study_system_attrs(optuna_study._study_id)
+    recs = sorted((int(k[len(WORKER_KEY):]), v) for k, v in attrs.items() if k.startswith(WORKER_KEY))
+    return [{f: rec.get(f, k if f == "index" else None) for f in WORKER_FIELDS} for k, rec in recs]
+
+
+def _workers_section(meta) -> str:
+    ws = meta.get("workers")
+    if not ws:
+        return ""
+    s = (f"### Workers\n\n{len(ws)} worker process(es) on {len({w['host'] for w in ws})} host(s) shared the study; "
+         f"worker *k* sampled with the seed `{meta['seed_derivation']}` (base seed {meta['seed']}).\n\n")
+    rows = [[str(w["index"]), str(w["host"]), str(w["pid"]), str(w["seed"]), str(w["status"]),
+             "–" if w["n_written"] is None else str(w["n_written"]), "–" if w["n_dropped"] is None else str(w["n_dropped"])]
+            for w in ws]
+    return s + _table(["worker", "host", "pid", "sampler seed", "status", "trials stored", "evaluated, not stored"],
+                      rows) + "\n"
+
+
 def _trial_counts(optuna_study) -> dict:
     counts = {}
     for t in optuna_study.get_trials(deepcopy=False):
@@ -352,6 +378,7 @@ def write_run_folder(run_dir, study, study_path, problem, optuna_study, *, seed=
         wall_time_s = float(sum(walls)) if walls else None
     counts = _trial_counts(optuna_study)
     counts["feasible"] = int(table["feasible"].sum()) if len(table) else 0
+    workers = _worker_registry(optuna_study)
     meta = {
         "format": METADATA_FORMAT,
         "study": study.name,
@@ -387,6 +414,10 @@ def write_run_folder(run_dir, study, study_path, problem, optuna_study, *, seed=
                                        "budget", "embedded") if k in runner}
     if run_keys:
         meta["run"] = run_keys
+    if workers:
+        meta["workers"] = workers
+        meta["seed_derivation"] = runner.get("seed_derivation",
+                                             "numpy.random.SeedSequence(seed, spawn_key=(worker_index,))")
     if extra_metadata:
         meta.update({k: v for k, v in extra_metadata.items() if k not in meta or meta[k] is None})
     files += ["metadata.json", "report.md"]
@@ -622,6 +653,7 @@ def _report_md(study, problem, table, sets, least, ev, row_of, rec, hv, check, m
     for w in meta["warnings"]:
         s += f"> **WARNING:** {w}\n\n"
     s += _searched_section(study, problem)
+    s += _workers_section(meta)
 
     s += "## Result\n\n"
     if rec is None:

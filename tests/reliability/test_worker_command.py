@@ -14,7 +14,7 @@ import pytest
 import yaml
 
 from exodesign.optimize.storage import RunFolderLock, StorageError
-from exodesign.optimize.workers import resolve_worker_target, worker_command
+from exodesign.optimize.workers import resolve_worker_target, worker_command, worker_seed
 
 from ._helpers import (ENV, REPO, assert_complete_exactly_once, brute_force_pareto, child, count_stored,
                        stored_trials, wait_for)
@@ -61,34 +61,20 @@ def _small_study(tmp_path, trials=300):
     return path
 
 
-_LAUNCH = """
-import sys, json
-from pathlib import Path
-from exodesign.study import load_study
-from exodesign.optimize.setup import build_problem
-from exodesign.optimize.workers import run_workers
-from exodesign.report.optimize_report import write_resolved_study, write_run_folder
-path, run_dir, workers = Path(sys.argv[1]), Path(sys.argv[2]), int(sys.argv[3])
-study, folder = load_study(path)
-problem = build_problem(study, folder, str(path))
-write_resolved_study(run_dir, study, path)          # what `exodesign optimize` does first
-res = run_workers(study, problem, run_dir, workers=workers, progress=False)
-meta = write_run_folder(run_dir, study, path, problem, res.study, seed=study.optimizer.seed,
-                        storage_url=res.storage_url, command="test", status="done", make_figures=False)
-print(json.dumps({"n_trials": res.n_trials, "n_feasible": res.n_feasible}))
-"""
-
-
 def test_worker_on_a_run_folder_then_the_report(tmp_path):
-    """Real problem: a 2-worker run, then `exodesign worker RUN_DIR --trials N` continues the same
-    study from another process; `exodesign report` rebuilds everything from the shared storage."""
-    study_file = _small_study(tmp_path, trials=300)
+    """Real problem through the CLI: `exodesign optimize --workers 2 --trials 300`, then `exodesign
+    worker RUN_DIR --trials 450` continues the same study from another process; `exodesign report`
+    rebuilds everything from the shared storage, the workers and their seeds included."""
+    study_file = _small_study(tmp_path, trials=200)
     run = tmp_path / "run"
-    r = subprocess.run([sys.executable, "-c", _LAUNCH, str(study_file), str(run), "2"], cwd=REPO, env=ENV,
-                       capture_output=True, text=True, timeout=300)
+    r = subprocess.run([sys.executable, "-m", "exodesign.cli", "optimize", str(study_file), "--out", str(run),
+                        "--workers", "2", "--trials", "300", "--quiet"], cwd=tmp_path, env=ENV,
+                       capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-3000:]
-    assert json.loads(r.stdout.strip().splitlines()[-1])["n_trials"] == 300
+    assert r.stdout.strip().splitlines()[-1].startswith("300 trials")
     assert len(pd.read_parquet(run / "trials.parquet")) == 300
+    assert yaml.safe_load((run / "study.resolved.yaml").read_text())["optimizer"]["trials"] == 300
+    assert "budget 300 trials" in (run / "report.md").read_text()
     # another process joins through the run folder (study from study.resolved.yaml, storage from run.json)
     r = subprocess.run([sys.executable, "-m", "exodesign.cli", "worker", str(run), "--trials", "450", "--quiet"],
                        cwd=tmp_path, env=ENV, capture_output=True, text=True, timeout=300)
@@ -96,13 +82,21 @@ def test_worker_on_a_run_folder_then_the_report(tmp_path):
     assert "worker 2 (seed" in r.stdout and "stored 150 trial(s)" in r.stdout, r.stdout
     trials = stored_trials(run, None, name="joinme")
     assert len(trials) == 450 and sorted(t.number for t in trials) == list(range(450))
-    from exodesign.report.optimize_report import report_from_run_dir
-
-    report_from_run_dir(run, make_figures=False)
+    r = subprocess.run([sys.executable, "-m", "exodesign.cli", "report", str(run)], cwd=tmp_path, env=ENV,
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
     table = pd.read_parquet(run / "trials.parquet")
     assert len(table) == 450
     both = set(pd.read_csv(run / "pareto_both.csv")["number"].astype(int))
     assert both == brute_force_pareto(trials)
+    meta = json.loads((run / "metadata.json").read_text())
+    ws = meta["workers"]
+    assert [w["index"] for w in ws] == [0, 1, 2]
+    assert [w["seed"] for w in ws] == [worker_seed(1, k) for k in range(3)]
+    by = Counter(t.user_attrs["worker"] for t in trials)
+    assert [w["n_written"] for w in ws] == [by[k] for k in range(3)] and by[2] == 150
+    report = (run / "report.md").read_text()
+    assert "### Workers" in report and "3 worker process(es)" in report
 
 
 def test_worker_targets_and_refusals(tmp_path):
