@@ -64,8 +64,8 @@ from optuna.samplers import NSGAIIISampler, NSGAIISampler, RandomSampler, TPESam
 from optuna.trial import TrialState
 
 from .progress import make_progress
-from .storage import (JOURNAL_NAME, RunFolderLock, SharedStore, StorageError, default_storage_url, is_journal_url,
-                      journal_path_of, open_storage, read_run_json, study_names, write_run_json)
+from .storage import (RunFolderLock, SharedStore, StorageError, is_journal_url, open_storage, read_run_json,
+                      run_storage_url, study_names, write_run_json)
 
 try:  # optuna internal: Study.tell without the deep copy of the returned trial
     from optuna.study._tell import _tell_with_warning
@@ -400,22 +400,7 @@ def run_study(study, problem, run_dir, *, storage_url=None, resume: bool = False
     session = None
     try:
         info = read_run_json(run_dir)
-        embedded_path = run_dir / JOURNAL_NAME
-        url = storage_url or study.storage
-        if url is None and resume and info and info.get("storage_url") and not info.get("embedded", False):
-            url = info["storage_url"]
-        embedded = url is None
-        if embedded:
-            url = default_storage_url(run_dir)
-        if not resume:
-            if info is not None or (embedded_path.exists() and embedded_path.stat().st_size > 0):
-                raise StorageError(f"{run_dir}: already holds a run (study {info.get('study_name', name) if info else name!r});"
-                                   " resume it (resume=True, --resume) or choose another run folder")
-        elif info is not None and not info.get("embedded", False) and info.get("storage_url") not in (None, url):
-            raise StorageError(f"{run_dir}: the run used storage {info['storage_url']}, not {url}")
-
-        if resume and is_journal_url(url) and not journal_path_of(url).exists():
-            raise StorageError(f"nothing to resume: {journal_path_of(url)} does not exist")
+        url, embedded = run_storage_url(run_dir, info, name, storage_url or study.storage, resume)
         handle = open_storage(url, prepare=resume and is_journal_url(url))
         notes = list(handle.notes)
         for n in notes:

@@ -217,7 +217,14 @@ class BatchedJournalFileBackend(BaseJournalBackend):
         if self._buffer is not None:       # nested: the outer batch writes
             yield
             return
-        self._catch_up()                   # the buffer follows the file's last complete line
+        with self._collect(locked=False):
+            yield
+
+    @contextlib.contextmanager
+    def _collect(self, *, locked: bool):
+        """Buffer the logs written inside the block (after the file's last complete line); write them
+        at its end if it did not raise."""
+        self._catch_up()
         self._buffer, self._buffer_base = [], self._n_lines
         ok = False
         try:
@@ -225,7 +232,7 @@ class BatchedJournalFileBackend(BaseJournalBackend):
             ok = True
         finally:
             buffer, self._buffer = self._buffer, None
-            self._finish_batch(buffer, ok, locked=False)
+            self._finish_batch(buffer, ok, locked=locked)
 
     def _finish_batch(self, buffer, ok: bool, *, locked: bool) -> None:
         """Write a batch; if it is not written, the JournalStorage above has replayed logs the file
@@ -254,15 +261,8 @@ class BatchedJournalFileBackend(BaseJournalBackend):
             raise RuntimeError("locked_batch() inside a batch")
         self._lock.acquire()
         try:
-            self._catch_up()
-            self._buffer, self._buffer_base = [], self._n_lines
-            ok = False
-            try:
+            with self._collect(locked=True):
                 yield
-                ok = True
-            finally:
-                buffer, self._buffer = self._buffer, None
-                self._finish_batch(buffer, ok, locked=True)
         finally:
             self._lock.release()
 
@@ -520,6 +520,48 @@ def is_journal_url(url: str) -> bool:
 
 def journal_path_of(url: str) -> Path:
     return Path(url[len(JOURNAL_PREFIX):])
+
+
+def is_shared_url(url) -> bool:
+    """A storage several hosts can share (an RDB URL). The CLI uses the worker mode for these."""
+    return isinstance(url, str) and "://" in url and not is_journal_url(url)
+
+
+def shown_url(url) -> str:
+    """A storage URL for messages and logs: the password (if any) masked."""
+    if not is_shared_url(url):
+        return str(url)
+    try:
+        from sqlalchemy.engine import make_url
+
+        return make_url(url).render_as_string(hide_password=True)
+    except Exception:  # noqa: BLE001
+        return str(url)
+
+
+def run_storage_url(run_dir, info: dict | None, study_name: str, url: str | None, resume: bool) -> tuple[str, bool]:
+    """The storage of a run folder: (URL, embedded).
+
+    ``url``: the one given (``--storage`` or the study file's); none → on resume the one ``run.json``
+    (``info``) recorded, else the folder's embedded journal. Raises :class:`StorageError` for a fresh
+    run on a folder that holds one, a resume on another storage than the run's, or nothing to resume.
+    """
+    run_dir = Path(run_dir)
+    if url is None and resume and info and info.get("storage_url") and not info.get("embedded", False):
+        url = info["storage_url"]
+    embedded = url is None
+    if embedded:
+        url = default_storage_url(run_dir)
+    embedded_path = run_dir / JOURNAL_NAME
+    if not resume:
+        if info is not None or (embedded_path.exists() and embedded_path.stat().st_size > 0):
+            raise StorageError(f"{run_dir}: already holds a run (study {info.get('study_name', study_name) if info else study_name!r});"
+                               " resume it (resume=True, --resume) or choose another run folder")
+    elif info is not None and not info.get("embedded", False) and info.get("storage_url") not in (None, url):
+        raise StorageError(f"{run_dir}: the run used storage {shown_url(info['storage_url'])}, not {shown_url(url)}")
+    if resume and is_journal_url(url) and not journal_path_of(url).exists():
+        raise StorageError(f"nothing to resume: {journal_path_of(url)} does not exist")
+    return url, embedded
 
 
 def open_storage(url, *, prepare: bool = False, shared: bool = False) -> StorageHandle:

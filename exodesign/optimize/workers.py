@@ -50,9 +50,9 @@ import optuna
 
 from . import runner as _r
 from .runner import GenerationRecord, RunResult, _Front, _now, _quiet_optuna
-from .storage import (JOURNAL_NAME, RunFolderLock, SharedStore, StorageError, StorageHandle, default_storage_url,
-                      is_evaluated_trial, is_journal_url, journal_path_of, open_storage, read_run_json, study_names,
-                      write_run_json)
+from .storage import (RunFolderLock, SharedStore, StorageError, StorageHandle, default_storage_url, is_evaluated_trial,
+                      is_journal_url, is_shared_url, journal_path_of, open_storage, read_run_json, run_storage_url,
+                      shown_url, study_names, write_run_json)
 
 logger = logging.getLogger("exodesign.optimize")
 
@@ -66,23 +66,6 @@ def worker_seed(base_seed: int, index: int) -> int:
     """The sampler seed of worker ``index``: ``SeedSequence(base_seed, spawn_key=(index,))`` → uint32."""
     ss = np.random.SeedSequence(int(base_seed) % (2 ** 63), spawn_key=(int(index),))
     return int(ss.generate_state(1, dtype=np.uint32)[0])
-
-
-def shown_url(url) -> str:
-    """A storage URL for messages and logs: the password (if any) masked."""
-    if not is_shared_url(url):
-        return str(url)
-    try:
-        from sqlalchemy.engine import make_url
-
-        return make_url(url).render_as_string(hide_password=True)
-    except Exception:  # noqa: BLE001
-        return str(url)
-
-
-def is_shared_url(url) -> bool:
-    """A storage several hosts can share (an RDB URL). The CLI uses the worker mode for these."""
-    return isinstance(url, str) and "://" in url and not is_journal_url(url)
 
 
 # ---- the shared study --------------------------------------------------------------------------
@@ -423,21 +406,7 @@ def run_workers(study, problem, run_dir, *, storage_url=None, workers: int = 1, 
     info = session = None
     try:
         info = read_run_json(run_dir)
-        url = storage_url or study.storage
-        if url is None and resume and info and info.get("storage_url") and not info.get("embedded", False):
-            url = info["storage_url"]
-        embedded = url is None
-        if embedded:
-            url = default_storage_url(run_dir)
-        embedded_path = run_dir / JOURNAL_NAME
-        if not resume:
-            if info is not None or (embedded_path.exists() and embedded_path.stat().st_size > 0):
-                raise StorageError(f"{run_dir}: already holds a run (study {info.get('study_name', name) if info else name!r});"
-                                   " resume it (resume=True, --resume) or choose another run folder")
-        elif info is not None and not info.get("embedded", False) and info.get("storage_url") not in (None, url):
-            raise StorageError(f"{run_dir}: the run used storage {shown_url(info['storage_url'])}, not {shown_url(url)}")
-        if resume and is_journal_url(url) and not journal_path_of(url).exists():
-            raise StorageError(f"nothing to resume: {journal_path_of(url)} does not exist")
+        url, embedded = run_storage_url(run_dir, info, name, storage_url or study.storage, resume)
         shared = open_shared_study(study, problem, url, create=not resume, must_be_new=not resume, seed=seed,
                                    trials=trials if trials is not None else opt.trials, record_budget=True)
         base_seed = shared.base_seed

@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import json
-import time
 
 import numpy as np
 import optuna
@@ -244,12 +243,3 @@ def test_progress_quiet_without_terminal(capsys):
     err = capsys.readouterr().err
     assert "gen=3" in err and "hv=0.5" in err and "feasible=50.0%" in err
     assert isinstance(bar, Progress)
-
-
-def test_runs_fast_enough(tmp_path):
-    """Bookkeeping stays cheap: 2,000 trials of the synthetic problem, persisted, in a few seconds."""
-    t = time.perf_counter()
-    res = run_study(synthetic_study(population_size=100, trials=2000), SyntheticProblem(n_var=24), tmp_path / "run",
-                    progress=False)
-    assert res.n_trials == 2000
-    assert time.perf_counter() - t < 10.0

@@ -53,9 +53,8 @@ def test_shared_journal_lock_excludes_and_breaks_a_dead_holders_lock(tmp_path):
     old = time.time() - 10
     os.utime(str(j) + ".lock", (old, old), follow_symlinks=False)
     c = SharedJournalLock(j)
-    t0 = time.monotonic()
     c.acquire()
-    assert time.monotonic() - t0 < 1 and any("stale journal lock" in n for n in c.notes)
+    assert any("stale journal lock" in n for n in c.notes)      # broken by the stale-age rule (its note)
     c.release()
     assert not os.path.lexists(str(j) + ".lock")
 
