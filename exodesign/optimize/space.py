@@ -89,8 +89,10 @@ class DesignSpaceMap:
                 raise ValueError(f"design_space: {MUSCLE_NAMES[i]}.{_point_label(m, k)}.{c} has an empty "
                                  f"range after min_abs_offset_m")
             if step is not None:  # a grid through the base value, inside the bounds
-                lo_abs = value + np.ceil((lo_abs - value) / step - 1e-9) * step
-                hi_abs = lo_abs + np.floor((hi_abs - lo_abs) / step + 1e-9) * step
+                # ends rounded to 1e-12 m, so that optuna (which checks (high − low) % step in decimal)
+                # keeps the upper end instead of dropping it for a float rounding error
+                lo_abs = round(value + np.ceil((lo_abs - value) / step - 1e-9) * step, 12)
+                hi_abs = round(lo_abs + np.floor((hi_abs - lo_abs) / step + 1e-9) * step, 12)
             variables.append(Variable(f"{MUSCLE_NAMES[i]}.{_point_label(m, k)}.{c}", i, k, c,
                                       float(lo_abs), float(hi_abs), value, followers, step))
         self.variables = variables

@@ -95,3 +95,30 @@ def test_own_gait_files_join_the_population(tmp_path):
     study, folder = load_study(tmp_path / "s.yaml")
     with pytest.raises(InputError, match="population.files.0.paths"):
         select_gaits(study, "s.yaml", folder)
+
+
+@pytest.mark.parametrize("step", [0.005, 0.01, 0.002, 0.0025])
+def test_grid_variables_keep_both_ends_in_optuna(step):
+    """A grid step: the base value is a grid point, and optuna's distribution keeps the upper end
+    (it drops it, with a warning, when (high − low) is not a multiple of step in decimal)."""
+    import warnings
+
+    from optuna.distributions import FloatDistribution
+
+    from exodesign.optimize.space import DesignSpaceMap
+    from exodesign.presets import paper_design
+
+    study = study_from_dict({"name": "s", "design_space": {"variables": [
+        {"points": ["origin", "insertion", "via"], "coordinates": ["along", "offset"], "delta_m": [-0.03, 0.05],
+         "step_m": step}]}})
+    space = DesignSpaceMap(study.design_space, paper_design())
+    assert len(space.variables) >= 12
+    for v in space.variables:
+        n = (v.high - v.low) / step
+        assert abs(n - round(n)) < 1e-9 and round(n) >= 1
+        k = (v.base - v.low) / step
+        assert abs(k - round(k)) < 1e-9                              # the base design lies on the grid
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")                            # optuna warns when it moves `high`
+            d = FloatDistribution(v.low, v.high, step=step)
+        assert d.high == v.high and d.low == v.low
