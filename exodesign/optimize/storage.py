@@ -709,6 +709,8 @@ def load_run_study(run_dir, study_name: str | None = None) -> optuna.Study:
 EVALUATED_ATTR = "generation"
 #: Study system attr prefix of the worker registry (``exodesign:worker:<index>`` → its record).
 WORKER_KEY = "exodesign:worker:"
+#: How worker k's sampler seed follows from the run's seed (recorded in run.json and the report).
+SEED_DERIVATION = "numpy.random.SeedSequence(seed, spawn_key=(worker_index,))"
 
 
 def is_evaluated_trial(t) -> bool:

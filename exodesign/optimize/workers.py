@@ -50,9 +50,9 @@ import optuna
 
 from . import runner as _r
 from .runner import GenerationRecord, RunResult, _Front, _now, _quiet_optuna
-from .storage import (RunFolderLock, SharedStore, StorageError, StorageHandle, default_storage_url, is_evaluated_trial,
-                      is_journal_url, is_shared_url, journal_path_of, open_storage, read_run_json, run_storage_url,
-                      shown_url, study_names, write_run_json)
+from .storage import (SEED_DERIVATION, RunFolderLock, SharedStore, StorageError, StorageHandle, default_storage_url,
+                      is_evaluated_trial, is_journal_url, is_shared_url, journal_path_of, open_storage, read_run_json,
+                      run_storage_url, shown_url, study_names, write_run_json)
 
 logger = logging.getLogger("exodesign.optimize")
 
@@ -423,7 +423,7 @@ def run_workers(study, problem, run_dir, *, storage_url=None, workers: int = 1, 
                    "trials_done": resumed_from, "status": "running", "notes": list(shared.notes)}
         info = _r._run_info(info, name, url, embedded, opt.algorithm, int(opt.population_size), base_seed, budget,
                             time_budget)
-        info.update(mode="workers", seed_derivation="numpy.random.SeedSequence(seed, spawn_key=(worker_index,))")
+        info.update(mode="workers", seed_derivation=SEED_DERIVATION)
         info["sessions"].append(session)
         info.update(status="running", trials_done=resumed_from, stopped_at=None)
         write_run_json(run_dir, info)

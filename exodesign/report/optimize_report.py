@@ -25,6 +25,7 @@ import yaml
 from ..errors import InputError
 from ..geometry import MUSCLE_NAMES, Design
 from ..optimize import pareto as P
+from ..optimize.storage import SEED_DERIVATION, WORKER_KEY
 from .output import atomic_directory, package_versions
 
 #: Largest |difference| allowed between the problem's and an exported design's re-evaluated
@@ -175,7 +176,6 @@ WORKER_FIELDS = ("index", "host", "pid", "seed", "status", "n_written", "n_dropp
 
 def _worker_registry(optuna_study) -> list[dict]:
     """The workers that worked on the study (read from the storage at the time of the report), or []."""
-    from ..optimize.storage import WORKER_KEY
 
     attrs = optuna_study._storage.get_study_system_attrs(optuna_study._study_id)
     recs = sorted((int(k[len(WORKER_KEY):]), v) for k, v in attrs.items() if k.startswith(WORKER_KEY))
@@ -416,8 +416,7 @@ def write_run_folder(run_dir, study, study_path, problem, optuna_study, *, seed=
         meta["run"] = run_keys
     if workers:
         meta["workers"] = workers
-        meta["seed_derivation"] = runner.get("seed_derivation",
-                                             "numpy.random.SeedSequence(seed, spawn_key=(worker_index,))")
+        meta["seed_derivation"] = runner.get("seed_derivation", SEED_DERIVATION)
     if extra_metadata:
         meta.update({k: v for k, v in extra_metadata.items() if k not in meta or meta[k] is None})
     files += ["metadata.json", "report.md"]
