@@ -127,21 +127,33 @@ def height_groups(gaits: dict, heights_m, mode: str = "rescale", mass: str = "ke
     if mode not in MODES:
         raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
     heights_m = np.asarray(heights_m, dtype=np.float64)
-    out = []
     if mode == "rescale":
-        for h in heights_m:
-            out.append({g: rescale_gaitset(gs, h, mass) for g, gs in gaits.items()})
-        return out
+        return [height_group(gaits, h, mode, mass) for h in heights_m]
     edges = bin_edges(heights_m)
-    for k in range(len(heights_m)):
-        lo, hi = edges[k], edges[k + 1]
-        grp = {}
-        for g, gs in gaits.items():
-            h = np.asarray(gs.height_m, dtype=np.float64)
-            keep = (h >= lo) & ((h < hi) | ((k == len(heights_m) - 1) & (h <= hi)))
-            grp[g] = take_subjects(gs, np.flatnonzero(keep)) if keep.any() else None
-        out.append(grp)
-    return out
+    return [height_group(gaits, h, mode, mass, bin_m=(edges[k], edges[k + 1]), closed=k == len(heights_m) - 1)
+            for k, h in enumerate(heights_m)]
+
+
+def height_group(gaits: dict, height_m: float, mode: str = "rescale", mass: str = "keep", bin_m=None,
+                 closed: bool = False) -> dict:
+    """The population at one height: dict gait → GaitSet (or None where a gait has nobody there).
+
+    ``rescale``: every subject given ``height_m`` [m]; ``binned``: the subjects whose own height
+    lies in ``bin_m`` = (low, high) [m], [low, high) — [low, high] if ``closed`` (a grid's last bin).
+    """
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+    if mode == "rescale":
+        return {g: rescale_gaitset(gs, float(height_m), mass) for g, gs in gaits.items()}
+    if bin_m is None:
+        raise ValueError("binned mode needs the height's bin (low, high) [m]")
+    lo, hi = float(bin_m[0]), float(bin_m[1])
+    grp = {}
+    for g, gs in gaits.items():
+        h = np.asarray(gs.height_m, dtype=np.float64)
+        keep = (h >= lo) & ((h <= hi) if closed else (h < hi))
+        grp[g] = take_subjects(gs, np.flatnonzero(keep)) if keep.any() else None
+    return grp
 
 
 def group_complete(group: dict) -> bool:

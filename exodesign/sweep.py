@@ -29,11 +29,12 @@ import pandas as pd
 
 from .errors import InputError
 from .geometry import MUSCLE_NAMES
+from .report.optimize_report import HEIGHT_MARKER
 from .sizes import MASS_RULES, MODES, bin_edges, group_complete, height_groups
 
 SWEEP_FORMAT = "exodesign-sweep/1"
 HEIGHT_FORMAT = "exodesign-sweep-height/1"
-MARKER = "sweep_height.json"
+MARKER = HEIGHT_MARKER
 #: Grid spacing of the fixed-design check [m] (rescale mode; binned mode uses the sweep heights).
 FIXED_STEP_M = 0.01
 #: Most heights a sweep takes.
@@ -465,6 +466,7 @@ def run_sweep(study_path, heights, out=None, *, trials: int | None = None, desig
         marker = _marker(study_h, folder, h, mode, mass, bin_m)
         plan = _plan(run.run_dir, marker, budget)
         extra = {"sweep": {"height_m": float(h), "mode": mode, "mass": mass, "bin_m": bin_m,
+                           "bin_closed": mode == "binned" and k == len(grid) - 1,
                            "sweep_dir": str(out.resolve()), "sweep_command": command}}
         cmd = f"{command}  # height {100 * h:g} cm ({mode})"
         if plan == "reuse":

@@ -822,6 +822,10 @@ def report_from_run_dir(run_dir, *, make_figures: bool = True) -> dict:
     study, resolved_dir = load_study(study_file)
     study_dir = Path(_first(meta, "study_dir") or resolved_dir)
     problem = build_problem(study, study_dir, str(study_file))
+    height = _read_json(run_dir / HEIGHT_MARKER)
+    if height:                                   # one height of a sweep: that height's population
+        problem = height_problem(problem, height, (ours.get("sweep") or {}).get("bin_closed", False),
+                                 run_dir / HEIGHT_MARKER)
     storage_url = _first(meta, "storage_url", "storage")
     storage = open_storage(storage_url, run_dir)
     names = optuna.study.get_all_study_names(storage)
@@ -841,4 +845,27 @@ def report_from_run_dir(run_dir, *, make_figures: bool = True) -> dict:
                             seed=_first(meta, "seed"), storage_url=storage_url if storage_url is not None else None,
                             command=_first(meta, "command") or "", status=_first(meta, "status") or "unknown",
                             wall_time_s=wall, make_figures=make_figures,
-                            extra_metadata={"report_command": f"exodesign report {run_dir}"})
+                            extra_metadata={"report_command": f"exodesign report {run_dir}",
+                                            **({"sweep": ours["sweep"]} if ours.get("sweep") else {})})
+
+
+#: The file a sweep writes into each height's run folder: the height, population mode and mass rule.
+HEIGHT_MARKER = "sweep_height.json"
+
+
+def height_problem(problem, marker: dict, closed: bool = False, source="sweep_height.json"):
+    """The study's problem on the population of one sweep height (``marker``: ``height_m`` [m],
+    ``mode`` rescale|binned, ``mass`` keep|bmi, ``bin_m`` (low, high) [m] in binned mode)."""
+    from ..optimize.problem import Problem
+    from ..sizes import group_complete, height_group
+
+    try:
+        grp = height_group({g: gd.gaitset for g, gd in problem.gaits.items()}, float(marker["height_m"]),
+                           marker.get("mode", "rescale"), marker.get("mass", "keep"), bin_m=marker.get("bin_m"),
+                           closed=bool(closed))
+    except (KeyError, TypeError, ValueError) as e:
+        raise InputError(str(source), "height_m" if isinstance(e, KeyError) else "mode", str(e)) from None
+    if not group_complete(grp):
+        raise InputError(str(source), "bin_m", "no subject of " + ", ".join(g for g, gs in grp.items() if gs is None)
+                         + " in the bin")
+    return Problem(problem.study, problem.space, grp)

@@ -67,6 +67,25 @@ def test_per_height_runs_are_at_their_height(sweep):
         assert f"{h / 100:.2f}–{h / 100:.2f}" in report         # the population table shows one height
 
 
+def test_a_heights_report_rebuilds_on_that_heights_population(sweep):
+    """`exodesign report h150/` rebuilds from the storage on the 150 cm population: same trials,
+    same Pareto set, every exported design reproduces, the population table shows 1.50 m."""
+    from exodesign.report.optimize_report import report_from_run_dir
+
+    out = sweep[0] / "h150"
+    files = ("pareto_both.csv", "pareto_walking.csv", "pareto_running.csv",
+             *sorted(str(p.relative_to(out)) for p in (out / "designs").glob("*.yaml")))
+    assert len(files) > 3
+    before = {f: (out / f).read_text() for f in files}         # the designs: rest/tendon lengths sized at 150 cm
+    trials = pd.read_parquet(out / "trials.parquet")
+    meta = report_from_run_dir(out, make_figures=False)
+    assert meta["reproduction"]["n_failing"] == 0 and meta["reproduction"]["n_designs"] > 0
+    assert {f: (out / f).read_text() for f in before} == before
+    assert meta["sweep"]["height_m"] == pytest.approx(1.5)
+    pd.testing.assert_frame_equal(pd.read_parquet(out / "trials.parquet"), trials)
+    assert "1.50–1.50" in (out / "report.md").read_text()
+
+
 def test_velocities_grow_with_height(sweep):
     """Same gait, longer limbs: the recommended design's peak velocities grow with body height."""
     table = pd.read_csv(sweep[0] / "sweep.csv")
@@ -137,6 +156,14 @@ def test_binned_mode_skips_heights_without_subjects(study_file, tmp_path, tiny_p
     # the bin of 175 cm with neighbour 100 cm: [137.5, 212.5) holds every tiny subject
     for g, gd in tiny_problem.gaits.items():
         assert r175[f"n_subjects.{g}"] == gd.gaitset.n_subjects
+    # its report rebuilt from the folder: the same subjects (the bin), every design reproduces
+    from exodesign.report.optimize_report import report_from_run_dir
+
+    files = ["pareto_both.csv", *sorted(str(p.relative_to(out / "h175")) for p in (out / "h175" / "designs").glob("*.yaml"))]
+    before = {f: (out / "h175" / f).read_text() for f in files}
+    meta = report_from_run_dir(out / "h175", make_figures=False)
+    assert meta["reproduction"]["n_failing"] == 0 and meta["sweep"]["bin_closed"] is True
+    assert {f: (out / "h175" / f).read_text() for f in files} == before
 
 
 def test_heights_in_metres_and_the_base_design(study_file, tmp_path):
