@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import fnmatch
 import shlex
+import shutil
 import sys
 from pathlib import Path
 
@@ -257,6 +258,15 @@ def _run_dir(study, folder: Path, out):
     return Path("runs") / study.name
 
 
+def _remove_unused_run_dir(run_dir: Path) -> None:
+    """Remove a run folder this command created if the run never started (no run record, no
+    stored trial): a failed start leaves nothing behind."""
+    journal = run_dir / "study.journal"
+    if (run_dir / "run.json").exists() or (journal.exists() and journal.stat().st_size > 0):
+        return
+    shutil.rmtree(run_dir, ignore_errors=True)
+
+
 @cli.command()
 @click.argument("study_file", type=click.Path(path_type=Path))
 @click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path),
@@ -279,9 +289,11 @@ def optimize(study_file, out, resume, seed, trials, storage_url, workers, quiet)
     import matplotlib
 
     matplotlib.use("Agg")
+    run_dir, created = None, False
     try:
         study, folder, problem = _load_study(study_file)
         run_dir = _run_dir(study, folder, out)
+        created = not run_dir.exists()
         from .optimize.runner import run_study
         from .optimize.workers import run_workers, workers_mode
         from .report.optimize_report import write_resolved_study, write_run_folder
@@ -317,6 +329,8 @@ def optimize(study_file, out, resume, seed, trials, storage_url, workers, quiet)
         write_run_folder(run_dir, study, study_file, problem, result.study, seed=seed_used,
                          storage_url=result.storage_url, command=cmd, status="done")
     except ExodesignError as e:
+        if created:
+            _remove_unused_run_dir(run_dir)
         _fail(str(e))
     click.echo(f"{result.n_trials} trials, {result.n_feasible} feasible; wrote {run_dir}")
     if result.n_feasible == 0:

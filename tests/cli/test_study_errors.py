@@ -131,3 +131,23 @@ def test_missing_study_file(tmp_path):
     r = CliRunner().invoke(cli, ["optimize", str(tmp_path / "nope.yaml"), "--out", str(tmp_path / "run")])
     assert r.exit_code == 2 and "nope.yaml" in r.stderr and "not found" in r.stderr
     assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize("workers", [[], ["--workers", "2"]])
+def test_a_storage_that_cannot_be_opened_leaves_no_run_folder(tmp_path, workers):
+    """One line naming the storage, exit 2, and the run folder this command created is gone."""
+    path = tmp_path / "ok.yaml"
+    path.write_text(yaml.safe_dump(BASE))
+    url = f"sqlite:///{tmp_path / 'no' / 'such' / 'dir' / 'x.db'}"
+    r = CliRunner().invoke(cli, ["optimize", str(path), "--out", str(tmp_path / "run"), "--storage", url,
+                                 "--quiet", *workers])
+    assert r.exit_code == 2, r.output
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "storage sqlite:///" in lines[0] and "cannot open" in lines[0], lines
+    assert not (tmp_path / "run").exists()
+    # a folder that existed before is left as it was
+    (tmp_path / "mine").mkdir()
+    (tmp_path / "mine" / "notes.txt").write_text("keep")
+    r = CliRunner().invoke(cli, ["optimize", str(path), "--out", str(tmp_path / "mine"), "--storage", url,
+                                 "--quiet", *workers])
+    assert r.exit_code == 2 and (tmp_path / "mine" / "notes.txt").read_text() == "keep"
