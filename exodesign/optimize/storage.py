@@ -176,7 +176,7 @@ class BatchedJournalFileBackend(BaseJournalBackend):
         file is cut back to its size before the append, so no partial record of ours stays, and
         :class:`StorageError` says what was not stored.
         """
-        dropped = _truncate_partial_tail(self._file_path)
+        dropped = repair_journal_tail(self._file_path)   # we hold the journal lock
         if dropped:
             msg = (f"{self._file_path}: dropped a partial last record of {dropped} bytes before appending "
                    "(a write cut by a killed writer; every complete record is kept)")
@@ -277,21 +277,6 @@ class JournalCorruptError(StorageError):
             f"cannot be replayed past it. Nothing was changed. Recover with "
             f"`python -m exodesign.optimize.storage salvage {path}` (keeps every readable record, moves the "
             f"damaged file aside as {Path(path).name}.damaged-<time>), then resume")
-
-
-def _truncate_partial_tail(path) -> int:
-    """Cut a last line without newline (call only while holding the journal lock)."""
-    try:
-        size = os.path.getsize(path)
-    except FileNotFoundError:
-        return 0
-    if size == 0:
-        return 0
-    with open(path, "rb") as f:
-        f.seek(size - 1)
-        if f.read(1) == b"\n":
-            return 0
-    return repair_journal_tail(path)
 
 
 class SharedJournalLock:
