@@ -225,7 +225,7 @@ def _wbds(n_samples: int) -> DatasetCycles:
     pcols = [f"p{i:03d}" for i in range(101)]
     require_columns(str(long_path), list(df.columns), ["subject", "side", "variable"] + pcols)
     require_columns(str(subj_path), list(tab.columns),
-                    ("subject", "sex", "age", "height_m", "mass_kg", "leg_length_m",
+                    ("subject", "sex", "age", "age_group", "height_m", "mass_kg", "leg_length_m",
                      "comfortable_speed_mps"))
     tab = tab.set_index("subject")
     present = sorted(df["subject"].unique())
@@ -283,7 +283,7 @@ def _lencioni(n_samples: int) -> DatasetCycles:
                     ["subject", "cycle", "foot", "speed_mps", "stride_length_m",
                      "cadence_steps_per_min", "variable"] + pcols)
     require_columns(str(subj_path), list(tab.columns),
-                    ("subject", "age", "sex", "height_cm", "mass_kg", "standing_ankle_flx"))
+                    ("subject", "age", "sex", "height_cm", "mass_kg", "mean_speed_mps", "standing_ankle_flx"))
     tab = tab.set_index("subject")
     rows = []
     for s, r in tab.iterrows():

@@ -11,6 +11,7 @@ from exodesign.anthropometry import HEIGHT_RATIOS
 from exodesign.geometry import Attachment
 from exodesign.presets import paper_design
 
+from .._opensim import _no_opensim_log_file  # noqa: F401  (autouse fixture)
 from .._sampling import pick_by_height
 
 #: Absolute tolerance of every engine comparison [m, m/s].
@@ -61,18 +62,6 @@ def variant_design():
     d = dataclasses.replace(base, muscles=muscles, pelvic_tilt=math.radians(7.5), reference_height=H,
                             tendon="fixed", name="variant")
     return d.with_tendons_from_standing()
-
-
-@pytest.fixture(scope="session", autouse=True)
-def _no_opensim_log_file():
-    """OpenSim writes opensim.log into the working directory when it logs; keep tests clean."""
-    try:
-        import opensim
-    except ImportError:
-        yield
-        return
-    opensim.Logger.removeFileSink()
-    yield
 
 
 DESIGNS = {"paper": paper_design, "variant": variant_design}

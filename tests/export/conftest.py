@@ -13,6 +13,7 @@ import yaml
 from exodesign.geometry import Attachment, Design
 from exodesign.presets import paper_design
 
+from .._opensim import _no_opensim_log_file  # noqa: F401  (autouse fixture)
 from .._sampling import pick_by_height
 
 #: Absolute tolerance of the engine comparisons [m] and of the .mot angles [rad].
@@ -127,18 +128,6 @@ def cycles(request, population) -> Cycles:
     assert len(idx) >= 5
     return Cycles(request.param, np.asarray(gs.angles, float)[idx], np.asarray(gs.rates, float)[idx],
                   np.asarray(gs.height_m, float)[idx], [gs.subject_ids[i] for i in idx])
-
-
-@pytest.fixture(scope="session", autouse=True)
-def _no_opensim_log_file():
-    """OpenSim writes opensim.log into the working directory when it logs; keep tests clean."""
-    try:
-        import opensim
-    except ImportError:
-        yield
-        return
-    opensim.Logger.removeFileSink()
-    yield
 
 
 #: Largest differences seen (printed at the end of the run, kept for docs/export.md).

@@ -119,6 +119,33 @@ def test_wbds_counts_table_and_units():
         c.duration_s, alexander_stride_duration(c.speed_mps, s.leg_length_m.to_numpy()[c.subject_index]))
 
 
+@pytest.mark.parametrize("folder, table, column", [
+    ("wbds-walking", "wbds_subjects_1-51.csv", "age_group"),
+    ("wbds-walking", "wbds_subjects_1-51.csv", "leg_length_m"),
+    ("lencioni-walking", "lencioni2019_subjects.csv", "mean_speed_mps"),
+    ("lencioni-walking", "lencioni2019_subjects.csv", "standing_ankle_flx")])
+def test_subject_table_missing_a_column_names_file_and_column(tmp_path, monkeypatch, folder, table, column):
+    """A damaged copy of a shipped subject table: one error naming the file and the column."""
+    import shutil
+
+    from exodesign.errors import GaitDataError
+    from exodesign.gait import datasets
+
+    shutil.copytree(DATA / folder, tmp_path / folder)
+    path = tmp_path / folder / table
+    pd.read_csv(path).drop(columns=[column]).to_csv(path, index=False)
+    load, cached = {"wbds-walking": (load_wbds_walking, datasets._wbds),
+                    "lencioni-walking": (load_lencioni_walking, datasets._lencioni)}[folder]
+    monkeypatch.setattr(datasets, "data_dir", lambda: tmp_path)
+    cached.cache_clear()
+    try:
+        with pytest.raises(GaitDataError) as err:
+            load()
+    finally:
+        cached.cache_clear()
+    assert str(path) in str(err.value) and column in str(err.value)
+
+
 def test_wbds_sign_sanity():
     c = load_wbds_walking().cycles
     kmax, kat, _, _ = peaks(c, 1)
