@@ -160,8 +160,8 @@ class Design:
         ``"standing"``: every wearer's tendons are set in the standing pose so that each muscle
         has its ``standing_length_change`` ε0 there (l* = L_subject(0) − l0·(1 + ε0); ε0 = 0 is
         the paper's rule, the muscle at rest); ``"fixed"``: one tendon length per muscle
-        for every wearer (``Muscle.tendon_length`` or, if None, the standing value at the
-        reference height).
+        for every wearer (``Muscle.tendon_length`` or, if None, the value the standing rule
+        gives at the reference height, ε0 included).
     """
 
     muscles: tuple[Muscle, ...]
@@ -206,14 +206,19 @@ class Design:
         """Tendon lengths l* [..., 6] m a wearer of the given height gets under this design."""
         h = self.reference_height if height is None else height
         if self.tendon == "standing":
-            return self.standing_path_lengths(h) - self.rest_lengths * (1.0 + self.standing_length_changes)
-        ref = self.standing_path_lengths(self.reference_height) - self.rest_lengths
+            return self._standing_tendons(h)
+        ref = self._standing_tendons(self.reference_height)
         fixed = np.array([ref[i] if m.tendon_length is None else m.tendon_length for i, m in enumerate(self.muscles)])
         return np.broadcast_to(fixed, np.shape(np.atleast_1d(h))[:-1] + (6,) if np.ndim(h) else (6,)).copy()
 
+    def _standing_tendons(self, height) -> np.ndarray:
+        """The standing rule l* = L(0) − l0·(1 + ε0) [..., 6] m for wearers of ``height`` [m]."""
+        return self.standing_path_lengths(height) - self.rest_lengths * (1.0 + self.standing_length_changes)
+
     def with_tendons_from_standing(self) -> "Design":
-        """Copy with every ``tendon_length`` set from the standing pose at the reference height."""
-        lt = self.standing_path_lengths(self.reference_height) - self.rest_lengths
+        """Copy with every ``tendon_length`` set from the standing pose at the reference height
+        (the tendons the ``"standing"`` rule gives a wearer of the reference height)."""
+        lt = self._standing_tendons(self.reference_height)
         return replace(self, muscles=tuple(replace(m, tendon_length=float(t)) for m, t in zip(self.muscles, lt)))
 
     # ---- files -------------------------------------------------------------------------------

@@ -96,3 +96,30 @@ def test_segments_follow_winter():
     assert math.isclose(float(s.thigh), 0.245 * 1.80) and math.isclose(float(s.shank), 0.246 * 1.80)
     with pytest.raises(ValueError):
         segment_lengths(-1.0)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_fixed_tendons_from_standing_match_the_standing_rule_at_the_reference_height(seed):
+    """With standing length changes ε0 ≠ 0: a fixed design whose tendons come from the standing
+    pose (given explicitly or left None) gives a wearer of the reference height the same tendons,
+    path lengths and muscle lengths as the standing design."""
+    from exodesign.geometry import DesignBatch
+    from exodesign.kinematics import path_coefficients, tendon_lengths
+
+    rng = np.random.default_rng(seed)
+    d = random_design(rng, tendon="standing")
+    d = replace(d, muscles=tuple(replace(m, standing_length_change=float(rng.uniform(-0.1, 0.03)))
+                                 for m in d.muscles))
+    assert np.all(d.standing_length_changes != 0)
+    want = d.tendon_lengths()
+    np.testing.assert_allclose(want, d.standing_path_lengths() - d.rest_lengths * (1 + d.standing_length_changes),
+                               rtol=0, atol=1e-15)
+    given = replace(d.with_tendons_from_standing(), tendon="fixed")
+    implicit = replace(d, tendon="fixed")
+    for fixed in (given, implicit):
+        np.testing.assert_allclose(fixed.tendon_lengths(), want, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(fixed.tendon_lengths(1.9), want, rtol=0, atol=1e-15)   # fixed: any height
+        batch = DesignBatch.from_designs([fixed])
+        for h in (d.reference_height, 1.55):                                       # the batch path too
+            got = tendon_lengths(batch, path_coefficients(batch, np.array([h])))[0, 0]
+            np.testing.assert_allclose(got, want, rtol=0, atol=1e-15)
