@@ -120,8 +120,8 @@ class DesignSpace(_Strict):
                                                 "their proximal joint: along ≥ 0)")
     tendon: Literal["standing", "per_subject", "shared"] = Field(
         default="standing",
-        description="standing: each wearer's tendons set so the muscles rest when standing (exported designs "
-                    "reproduce it exactly); shared: one tendon length for every wearer; per_subject: the "
+        description="standing: each wearer's tendons set in the standing pose, one standing length change per "
+                    "muscle (exported designs reproduce it exactly); shared: one tendon length for every wearer; per_subject: the "
                     "LP's best tendon per wearer")
     sizing: Literal["closed_form", "cvxpy"] = Field(
         default="closed_form",

@@ -35,11 +35,13 @@ OBJECTIVE_UNITS = {"walking_velocity": "m/s", "running_velocity": "m/s", "volume
 #: Stored (minimised) value = sign × the objective's natural value.
 STORED_SIGN = {"walking_velocity": 1.0, "running_velocity": 1.0, "volume": 1.0, "torque_margin": -1.0}
 
-#: Hypervolume reference point per objective, in the stored (minimised) form (the same numbers as
-#: ``exodesign.optimize.runner.REFERENCE_POINT``, which the runner's progress hypervolume uses):
-#: walking 2.0 m/s and running 4.0 m/s peak muscle velocity, 1e-3 m³ (1 l) of muscle volume,
-#: torque_margin stored as −margin → 1.0 (margin −1: no capacity at all). A design contributes
-#: hypervolume only where it is better than this point in every objective.
+#: Hypervolume reference point per objective, in the stored (minimised) form, for the report and
+#: the runner's progress hypervolume alike: walking 2.0 m/s and running 4.0 m/s peak muscle
+#: velocity (≈ 2× the largest muscle speeds the source papers report: walking peaks ≤ 0.5 m/s,
+#: running ≈ 1 m/s — generous so every plausible design counts), 1e-3 m³ (1 l) of muscle volume
+#: (six 40 mm muscles of 0.13 m, or six 20 mm muscles of 0.53 m), torque_margin stored as −margin
+#: → 1.0 (margin −1: no capacity at all). A design contributes hypervolume only where it is better
+#: than this point in every objective.
 REFERENCE_POINT = {"walking_velocity": 2.0, "running_velocity": 4.0, "volume": 1.0e-3, "torque_margin": 1.0}
 
 SET_NAMES = ("walking", "running", "both")

@@ -63,6 +63,7 @@ from optuna.distributions import CategoricalDistribution, FloatDistribution
 from optuna.samplers import NSGAIIISampler, NSGAIISampler, RandomSampler, TPESampler
 from optuna.trial import TrialState
 
+from .pareto import study_reference_point
 from .progress import make_progress
 from .storage import (RunFolderLock, SharedStore, StorageError, is_journal_url, open_storage, read_run_json,
                       run_storage_url, study_names, write_run_json)
@@ -75,42 +76,6 @@ except ImportError:  # pragma: no cover
 logger = logging.getLogger("exodesign.optimize")
 
 RUN_FORMAT = "exodesign-run/1"
-
-#: Hypervolume reference point per objective, in the minimised form the problem returns:
-#: a design counts toward the hypervolume only if it is better than all of these.
-#: Velocities [m/s]: ≈ 2× the largest muscle speeds the source papers report (walking peaks
-#: ≤ 0.5 m/s, running ≈ 1 m/s as printed) — generous so every plausible design counts.
-#: Volume [m³]: six 40 mm muscles of 0.13 m, or six 20 mm muscles of 0.53 m, ≈ 1 litre.
-#: torque_margin is minimised as −(capacity/required − 1): 1.0 means margin ≥ −1 (any capacity).
-REFERENCE_POINT = {
-    "walking_velocity": 2.0,
-    "running_velocity": 4.0,
-    "volume": 1.0e-3,
-    "torque_margin": 1.0,
-}
-
-#: Per-trial user attributes the runner writes (enough to rebuild results without re-evaluating;
-#: the report can re-evaluate the final Pareto designs for everything else).
-USER_ATTRS = ("generation", "feasible", "total_violation", "rest_length_m")
-
-
-def study_reference_point(study) -> np.ndarray:
-    """Hypervolume reference point [n_obj] for the study's objectives (minimised form).
-
-    A ``reference_point`` field on ``study.optimizer`` or ``study`` (a mapping objective → value,
-    or a sequence in objective order) wins; otherwise :data:`REFERENCE_POINT`.
-    """
-    ref = getattr(getattr(study, "optimizer", None), "reference_point", None)
-    if ref is None:
-        ref = getattr(study, "reference_point", None)
-    objectives = list(study.objectives)
-    if ref is not None and not isinstance(ref, dict):
-        ref = list(ref)
-        if len(ref) != len(objectives):
-            raise ValueError(f"reference_point has {len(ref)} values for {len(objectives)} objectives")
-        return np.asarray(ref, dtype=float)
-    ref = ref or {}
-    return np.array([float(ref.get(o, REFERENCE_POINT[o])) for o in objectives])
 
 
 # ---- samplers ----------------------------------------------------------------------------------

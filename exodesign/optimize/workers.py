@@ -49,6 +49,7 @@ import numpy as np
 import optuna
 
 from . import runner as _r
+from .pareto import study_reference_point
 from .runner import GenerationRecord, RunResult, _Front, _now, _quiet_optuna
 from .storage import (SEED_DERIVATION, RunFolderLock, SharedStore, StorageError, StorageHandle, default_storage_url,
                       is_evaluated_trial, is_journal_url, is_shared_url, journal_path_of, open_storage, read_run_json,
@@ -242,7 +243,7 @@ def run_worker(study, problem, storage_url, *, index: int | None = None, seed: i
     n_obj = len(problem.objective_names)
     variables, sizes, dists = _r._search_space(problem)
     constraint_names = list(problem.constraint_names)
-    front = _Front(n_obj, _r.study_reference_point(study))
+    front = _Front(n_obj, study_reference_point(study))
     sampler = _r.make_sampler(opt.algorithm, pop_size, sampler_seed, dists)
     with _quiet_optuna():
         work = optuna.create_study(directions=["minimize"] * n_obj, sampler=sampler)
@@ -474,7 +475,7 @@ def run_workers(study, problem, run_dir, *, storage_url=None, workers: int = 1, 
                     n_feasible, wall, workers, stopped_by)
         return RunResult(study_name=name, storage_url=url, study=result_study, n_trials=n_done, n_feasible=n_feasible,
                          wall_time_s=wall, generations=gens, status=status, stopped_by=stopped_by, seed=base_seed,
-                         resumed_from=resumed_from, run_dir=run_dir, reference_point=_r.study_reference_point(study),
+                         resumed_from=resumed_from, run_dir=run_dir, reference_point=study_reference_point(study),
                          notes=notes)
     except BaseException as e:
         if session is not None and info is not None and session.get("status") == "running":

@@ -11,7 +11,8 @@ from optuna.trial import TrialState
 
 from exodesign.optimize import runner
 from exodesign.optimize.progress import Progress, make_progress
-from exodesign.optimize.runner import (GenerationRecord, REFERENCE_POINT, run_study, study_reference_point)
+from exodesign.optimize.pareto import REFERENCE_POINT, study_reference_point
+from exodesign.optimize.runner import GenerationRecord, run_study
 from exodesign.optimize.storage import load_run_study
 
 from ._synthetic import SyntheticProblem, synthetic_study

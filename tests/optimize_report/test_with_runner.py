@@ -1,20 +1,13 @@
-"""The report on a folder the real runner wrote (skipped while exodesign.optimize.runner is absent)."""
+"""The report on a folder the real runner wrote."""
 from __future__ import annotations
 
 import json
 
-import numpy as np
 import pytest
 
 from exodesign.optimize import pareto as P
+from exodesign.optimize import runner
 from exodesign.report.optimize_report import report_from_run_dir, write_resolved_study, write_run_folder
-
-runner = pytest.importorskip("exodesign.optimize.runner")
-
-
-def test_reference_point_agrees_with_the_runner(tiny_study):
-    assert P.REFERENCE_POINT == runner.REFERENCE_POINT
-    np.testing.assert_array_equal(P.study_reference_point(tiny_study), runner.study_reference_point(tiny_study))
 
 
 def test_runner_folder_report(tmp_path, tiny_study, tiny_problem):
