@@ -448,7 +448,7 @@ _K_20 = 1.3971267461710248  # [-]
 _ALPHA_10 = 0.39300892150853367  # [rad] = 22.518°
 _K_10 = 1.8028861991763259  # [-]
 
-# Festo DMSP/MAS limits, references.md "McKibben / fluidic muscle limits": stroke ≈ 25 % of
+# Festo DMSP/MAS limits (Festo fluidic muscle datasheet and FluidSIM library): stroke ≈ 25 % of
 # nominal length; stretch 3 % (10 mm) / 4 % (20 mm) / 5 % (40 mm) (datasheet, as recalled;
 # FluidSIM library: ≤ 5 %); efficient ≤ 15 % contraction; nominal force 630 / 1500 / 6000 N at
 # 6 bar; 0–8 bar (10 mm), 0–6 bar (20/40 mm).
@@ -457,13 +457,13 @@ CATALOGUE: dict[str, MuscleSize] = {
         name="10mm", diameter=0.010, braid_angle=_ALPHA_10, k=_K_10,
         max_contraction=0.25, max_stretch=0.03, max_force=630.0, max_pressure=8.0 * _BAR,
         efficient_contraction=0.15,
-        source="Festo DMSP-10 limits (references.md); alpha0, k fitted to Martens & Boblan 2017 "
+        source="Festo DMSP-10 limits (Festo datasheet); alpha0, k fitted to Martens & Boblan 2017 "
                "DMSP-10-250 at 650 kPa (543 N at 0 %, 0 N at 20.8 %)"),
     "20mm": MuscleSize(
         name="20mm", diameter=0.020, braid_angle=_ALPHA_20, k=_K_20,
         max_contraction=0.25, max_stretch=0.04, max_force=1500.0, max_pressure=6.0 * _BAR,
         efficient_contraction=0.15,
-        source="Festo DMSP-20 limits (references.md); alpha0, k fitted to Martens & Boblan 2017 "
+        source="Festo DMSP-20 limits (Festo datasheet); alpha0, k fitted to Martens & Boblan 2017 "
                "DMSP-20-300 at 600 kPa (1460 N at 1.3 %, 0 N at 26 %)"),
     # No measured point for 40 mm: same braid construction assumed, so the 20 mm alpha0 and k
     # with D0 = 40 mm (force scales with D0²). Model at 6 bar, rest length: 6216 N vs nominal
@@ -473,7 +473,7 @@ CATALOGUE: dict[str, MuscleSize] = {
         name="40mm", diameter=0.040, braid_angle=_ALPHA_20, k=_K_20,
         max_contraction=0.25, max_stretch=0.05, max_force=6000.0, max_pressure=6.0 * _BAR,
         efficient_contraction=0.15,
-        source="Festo DMSP-40 limits (references.md); alpha0, k assumed equal to the 20 mm fit "
+        source="Festo DMSP-40 limits (Festo datasheet); alpha0, k assumed equal to the 20 mm fit "
                "(no measured point)"),
 }
 

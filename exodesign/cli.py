@@ -1,7 +1,8 @@
 """The ``exodesign`` command (thin: parse, call, print, exit code).
 
 Exit codes: 0 done; 2 usage error or invalid input (a one-line message naming file and field);
-3 ``optimize``/``report``: no feasible design (the least-infeasible report is still written);
+3 no feasible design (``optimize``/``report``: the least-infeasible report is still written;
+``sweep``: at no height);
 130 interrupted (Ctrl-C; every finished trial is in the storage, ``--resume`` continues);
 1 unexpected internal error.
 """

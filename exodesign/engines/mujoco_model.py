@@ -150,7 +150,7 @@ def build_mjcf(design: Design, height: float, *, timestep: float = 0.001,
 
 
 def build_mujoco_model(design: Design, height: float, **kwargs):
-    """(MjModel, MjData) compiled from :func:`build_mjcf`."""
+    """(MjModel, MjData) compiled from :func:`build_mjcf` for a wearer of ``height`` [m]."""
     mujoco = require("mujoco")
     model = mujoco.MjModel.from_xml_string(build_mjcf(design, height, **kwargs))
     return model, mujoco.MjData(model)

@@ -74,7 +74,7 @@ class EngineRun:
 
 
 def gait_arrays(gait, rates=None, heights=None):
-    """(angles [S,T,3], rates [S,T,3], heights [S]) float64 from a GaitSet-like or arrays."""
+    """(angles [S,T,3] rad, rates [S,T,3] rad/s, heights [S] m) float64 from a GaitSet-like or arrays."""
     if rates is None and heights is None and hasattr(gait, "angles"):
         angles, rates, heights = gait.angles, gait.rates, gait.height_m
     else:

@@ -1,7 +1,6 @@
 """``exodesign export``: one design of a run (or a design file) as yaml, osim, mjcf or mot.
 
-:func:`export` does the work and returns every file written; :func:`run_export` is the CLI's
-entry (the first file). Bad input raises :class:`~exodesign.errors.InputError` (one line naming
+:func:`export` does the work and returns every file written. Bad input raises :class:`~exodesign.errors.InputError` (one line naming
 the file and the field) before anything is written; each file is written to a temporary file in
 its folder and moved into place with ``os.replace`` (all files of one export are staged first,
 then moved), so an export appears whole or not at all.
@@ -249,10 +248,4 @@ def _export_mot(src, out: Path, gait, knee: str, staged: _Staged) -> list[Path]:
     return staged.commit()
 
 
-def run_export(run_dir, design_id, fmt, out, height=None, *, gait=None, knee=None) -> Path:
-    """The ``exodesign export`` command: :func:`export`, returning the first file written
-    (``mot`` of every gait writes one per gait: use :func:`export` for the list)."""
-    return export(run_dir, design_id, fmt, out, height, gait=gait, knee=knee)[0]
-
-
-__all__ = ["export", "run_export", "FORMATS", "GAIT_CHOICES", "SUFFIX_FORMATS"]
+__all__ = ["export", "FORMATS", "GAIT_CHOICES", "SUFFIX_FORMATS"]

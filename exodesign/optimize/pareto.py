@@ -362,7 +362,10 @@ def constraint_scale(constraint_names, rest_length, min_moment_arm: float) -> np
 
 
 def near_bound(G_row, constraint_names, rest_length, min_moment_arm: float, tol: float = NEAR_BOUND) -> list[str]:
-    """Constraints of one design that are violated or within ``tol`` (1 %) of their bound."""
+    """Constraints of one design that are violated or within ``tol`` (1 %) of their bound.
+
+    G_row [n_con] in each constraint's unit, rest_length [6] m, min_moment_arm [m] (the scales of
+    :func:`constraint_scale`)."""
     G_row = np.asarray(G_row, dtype=np.float64)
     scale = constraint_scale(constraint_names, rest_length, min_moment_arm)
     return [c for c, g, s in zip(constraint_names, G_row, scale) if not (g < -tol * s)]

@@ -127,7 +127,8 @@ def _reach_table(chart, limit: int = 12) -> str | None:
 
 
 def size_chart_section(problem, pareto_set, heights=None, **kwargs) -> tuple:
-    """(markdown, SizeChart) of a run's ``both`` Pareto set as candidates (for the optimize report)."""
+    """(markdown, SizeChart) of a run's ``both`` Pareto set as candidates (for the optimize report);
+    ``heights`` as for :func:`exodesign.sizes.size_chart` (default 150–200 cm every 2.5 cm)."""
     from ..sizes import size_chart
 
     if pareto_set is None or not len(pareto_set):

@@ -6,7 +6,7 @@ import csv
 import pytest
 
 from exodesign.errors import InputError
-from exodesign.export import export, run_export
+from exodesign.export import export
 
 from .conftest import make_run_folder
 
@@ -146,12 +146,6 @@ def test_invalid_design_file(tmp_path, out):
     bad = tmp_path / "bad.yaml"
     bad.write_text("format: exodesign-design/1\nmuscles: [1, 2\n")
     _fails(tmp_path, (bad, None, "yaml", out.with_suffix(".yaml")), {}, "line", str(bad))
-
-
-def test_run_export_raises_the_same(design_file, tmp_path):
-    with pytest.raises(InputError, match="--format"):
-        run_export(design_file, None, "png", tmp_path / "x.png")
-    assert list(tmp_path.iterdir()) == []
 
 
 def test_osim_without_opensim(design_file, tmp_path, out, monkeypatch):

@@ -61,7 +61,7 @@ def test_structure_and_actuator_parameters(design, tmp_path):
     assert "Design.tendon_lengths" in model.get_credits()
 
 
-def test_run_export_caps_pressure_with_the_study(run_folder, tmp_path):
+def test_export_caps_pressure_with_the_study(run_folder, tmp_path):
     out = tmp_path / "rec.osim"
     export(run_folder, "12", "osim", out)
     model, _ = _load(out)

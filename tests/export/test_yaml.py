@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from exodesign.export import export, resolve_design, run_export
+from exodesign.export import export, resolve_design
 from exodesign.geometry import Design
 from exodesign.presets import paper_design
 
@@ -23,7 +23,7 @@ def _round_trip(out, design):
 
 
 def test_yaml_from_design_file(design_file, tmp_path):
-    out = run_export(design_file, None, "yaml", tmp_path / "exported.yaml")
+    out, = export(design_file, None, "yaml", tmp_path / "exported.yaml")
     assert out == tmp_path / "exported.yaml"
     _round_trip(out, Design.from_yaml(design_file))
     assert Design.from_yaml(out) == variant_design()
@@ -33,7 +33,7 @@ def test_yaml_from_design_file(design_file, tmp_path):
 def test_yaml_round_trip_of_each_design(design, tmp_path):
     src = tmp_path / "src.yaml"
     design.to_yaml(src)
-    out = run_export(src, None, None, tmp_path / "out.yml")        # format from the suffix
+    out, = export(src, None, None, tmp_path / "out.yml")        # format from the suffix
     _round_trip(out, design)
 
 
@@ -48,7 +48,7 @@ def test_yaml_hand_written_file_is_canonicalised(tmp_path):
 
     src = tmp_path / "hand.yaml"
     src.write_text("# my design\n" + yaml.safe_dump(data))
-    out = run_export(src, None, "yaml", tmp_path / "canonical.yaml")
+    out, = export(src, None, "yaml", tmp_path / "canonical.yaml")
     loaded = Design.from_yaml(out)
     assert loaded == Design.from_yaml(src)
     assert loaded.pelvic_tilt == math.radians(12.0)

@@ -39,7 +39,7 @@ def test_hand_values_at_30_degrees():
 
 @pytest.mark.parametrize("deg, expected", [(20.0, 0.386), (28.6, 0.342), (30.0, 0.333)])
 def test_ideal_max_contraction_matches_references(deg, expected):
-    # references.md: 38.6 % at 20°, 34.2 % at 28.6°, 33.3 % at 30° (rounded to 0.1 %).
+    # Chou & Hannaford 1996 ideal maximum contraction: 38.6 % at 20°, 34.2 % at 28.6°, 33.3 % at 30° (rounded to 0.1 %).
     assert act.zero_force_contraction(math.radians(deg)) == pytest.approx(expected, abs=5e-4)
 
 
@@ -210,7 +210,7 @@ def test_opensim_engine_agrees():
 
 
 # ------------------------------------------------------------------------------ catalogue
-# Martens & Boblan 2017 (references.md): (size, pressure, contraction, force, zero-force κ)
+# Martens & Boblan 2017: (size, pressure, contraction, force, zero-force κ)
 MEASURED = [("20mm", 600e3, 0.013, 1460.0, 0.26), ("10mm", 650e3, 0.0, 543.0, 0.208)]
 
 
@@ -243,7 +243,7 @@ def test_10mm_braid_angle_closed_form():
 
 
 def test_catalogue_limits_from_references():
-    # references.md, Festo DMSP/MAS
+    # Festo DMSP/MAS datasheet
     expected = {"10mm": (0.010, 0.03, 630.0, 8e5), "20mm": (0.020, 0.04, 1500.0, 6e5),
                 "40mm": (0.040, 0.05, 6000.0, 6e5)}
     assert set(act.CATALOGUE) == set(expected)
