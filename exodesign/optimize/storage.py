@@ -499,6 +499,14 @@ def default_storage_url(run_dir) -> str:
     return journal_url(Path(run_dir) / JOURNAL_NAME)
 
 
+def recorded_storage_url(run_dir, info: dict) -> str | None:
+    """The storage a run folder's record (``run.json``) names: for an embedded run the folder's
+    own journal, wherever the folder is now (moved or copied); else the recorded URL."""
+    if info.get("embedded", False):
+        return default_storage_url(run_dir)
+    return info.get("storage_url")
+
+
 def is_journal_url(url: str) -> bool:
     return isinstance(url, str) and url.startswith(JOURNAL_PREFIX)
 
@@ -681,7 +689,7 @@ def load_run_study(run_dir, study_name: str | None = None) -> optuna.Study:
     info = read_run_json(run_dir)
     if info is None:
         raise StorageError(f"{run_dir}: no {RUN_JSON} (not a run folder)")
-    url = info.get("storage_url") or default_storage_url(run_dir)
+    url = recorded_storage_url(run_dir, info) or default_storage_url(run_dir)
     if is_journal_url(url) and not journal_path_of(url).exists():
         url = default_storage_url(run_dir)          # the folder was moved: the journal moved with it
     handle = open_storage(url)

@@ -51,9 +51,9 @@ import optuna
 from . import runner as _r
 from .pareto import study_reference_point
 from .runner import GenerationRecord, RunResult, _Front, _now, _quiet_optuna
-from .storage import (SEED_DERIVATION, RunFolderLock, SharedStore, StorageError, StorageHandle, default_storage_url,
-                      is_evaluated_trial, is_journal_url, is_shared_url, journal_path_of, open_storage, read_run_json,
-                      run_storage_url, shown_url, study_names, write_run_json)
+from .storage import (SEED_DERIVATION, RunFolderLock, SharedStore, StorageError, StorageHandle, is_evaluated_trial,
+                      is_shared_url, open_storage, read_run_json, recorded_storage_url, run_storage_url, shown_url,
+                      study_names, write_run_json)
 
 logger = logging.getLogger("exodesign.optimize")
 
@@ -621,13 +621,11 @@ def resolve_worker_target(target, storage_url=None):
         if not study_file.exists():
             raise InputError(str(study_file), None, "file not found: the run folder has no resolved study")
         study, folder = load_study(study_file)
-        url = info.get("storage_url")
+        url = recorded_storage_url(target, info)
         if storage_url is not None and storage_url != url:
             if not info.get("embedded", False):
                 raise InputError(str(target), "--storage", f"the run uses storage {shown_url(url)}, not {shown_url(storage_url)}")
             url = storage_url
-        if info.get("embedded", False) and is_journal_url(url) and not journal_path_of(url).exists():
-            url = default_storage_url(target)        # the folder was moved: the journal moved with it
         problem = build_problem(study, folder, str(study_file))
         return study, problem, url, target
     if not target.exists():
@@ -643,7 +641,7 @@ def resolve_worker_target(target, storage_url=None):
         if info is None:
             raise InputError(str(target), "--storage", "give the shared storage (e.g. --storage postgresql://…) or "
                                                        f"the run folder; {run_dir} holds no run")
-        url = info["storage_url"]
+        url = recorded_storage_url(run_dir, info)
     problem = build_problem(study, folder, str(target))
     return study, problem, url, run_dir
 

@@ -25,7 +25,7 @@ import yaml
 from ..errors import InputError
 from ..geometry import MUSCLE_NAMES, Design
 from ..optimize import pareto as P
-from ..optimize.storage import SEED_DERIVATION, WORKER_KEY
+from ..optimize.storage import SEED_DERIVATION, WORKER_KEY, recorded_storage_url
 from .output import atomic_directory, package_versions
 
 #: Largest |difference| allowed between the problem's and an exported design's re-evaluated
@@ -826,7 +826,7 @@ def report_from_run_dir(run_dir, *, make_figures: bool = True) -> dict:
     if height:                                   # one height of a sweep: that height's population
         problem = height_problem(problem, height, (ours.get("sweep") or {}).get("bin_closed", False),
                                  run_dir / HEIGHT_MARKER)
-    storage_url = _first(meta, "storage_url", "storage")
+    storage_url = recorded_storage_url(run_dir, meta) or _first(meta, "storage")
     storage = open_storage(storage_url, run_dir)
     names = optuna.study.get_all_study_names(storage)
     name = None

@@ -28,3 +28,28 @@ def test_runner_folder_report(tmp_path, tiny_study, tiny_problem):
     assert again["recommended"] == meta["recommended"]
     assert (run_dir / "study.journal").read_bytes() == journal
     assert json.loads((run_dir / "metadata.json").read_text())["optuna_study_name"] == tiny_study.name
+
+
+def test_a_copied_run_folder_uses_its_own_journal(tmp_path, tiny_study, tiny_problem):
+    """cp -r of an embedded run folder: resume, worker and report on the copy read and write the
+    copy's journal (run.json records the original's absolute path), never the original's."""
+    import shutil
+
+    from exodesign.optimize.storage import default_storage_url, load_run_study
+    from exodesign.optimize.workers import resolve_worker_target
+
+    run = tmp_path / "run"
+    write_resolved_study(run, tiny_study)
+    runner.run_study(tiny_study, tiny_problem, run, trials=20, seed=1, progress=False)
+    copy = tmp_path / "copy"
+    shutil.copytree(run, copy)
+    assert str(run) in json.loads((copy / "run.json").read_text())["storage_url"]
+    original = (run / "study.journal").read_bytes()
+    assert resolve_worker_target(copy)[2] == default_storage_url(copy)
+    result = runner.run_study(tiny_study, tiny_problem, copy, trials=30, seed=1, resume=True, progress=False)
+    assert result.storage_url == default_storage_url(copy)
+    assert (run / "study.journal").read_bytes() == original
+    assert len(load_run_study(copy).trials) == 30 and len(load_run_study(run).trials) == 20
+    meta = report_from_run_dir(copy, make_figures=False)
+    assert meta["n_trials"] == 30 and meta["storage_url"] == default_storage_url(copy)
+    assert (run / "study.journal").read_bytes() == original
