@@ -18,6 +18,7 @@ import click
 
 from . import __version__
 from .errors import ExodesignError, InputError
+from .paths import file_in_the_way, require_folder_path
 
 EXIT_OK, EXIT_INTERNAL, EXIT_INVALID, EXIT_INFEASIBLE, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 #: Shipped populations (``exodesign.gait.population.POPULATIONS``; kept literal so that
@@ -212,6 +213,9 @@ def preset(name, out):
         d = get_preset(name)
     except KeyError as e:
         _fail(str(e.args[0]))
+    in_the_way = file_in_the_way(out.parent)
+    if in_the_way is not None:
+        _fail(f"{out}: --out: {in_the_way} is a file, not a folder")
     try:
         d.to_yaml(out)
     except OSError as e:
@@ -294,6 +298,7 @@ def optimize(study_file, out, resume, seed, trials, storage_url, workers, quiet)
     try:
         study, folder, problem = _load_study(study_file)
         run_dir = _run_dir(study, folder, out)
+        require_folder_path(run_dir)
         created = not run_dir.exists()
         from .optimize.runner import run_study
         from .optimize.workers import run_workers, workers_mode

@@ -30,6 +30,7 @@ import pandas as pd
 from .errors import InputError
 from .geometry import MUSCLE_NAMES
 from .report.optimize_report import HEIGHT_MARKER
+from .paths import require_folder_path
 from .sizes import MASS_RULES, MODES, bin_edges, group_complete, height_groups
 
 SWEEP_FORMAT = "exodesign-sweep/1"
@@ -436,8 +437,7 @@ def run_sweep(study_path, heights, out=None, *, trials: int | None = None, desig
     if out is None:
         out = (Path(folder) / f"{study.output}-sweep") if study.output else Path("runs") / f"{study.name}-sweep"
     out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise InputError(str(out), "--out", "exists and is not a folder")
+    require_folder_path(out)
     if command is None:
         command = (f"exodesign sweep {study_path} --heights {spec} --out {out}"
                    + (f" --trials {trials}" if trials is not None else "") + (f" --mode {mode}" if mode != "rescale" else "")

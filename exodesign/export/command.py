@@ -12,6 +12,7 @@ import tempfile
 from pathlib import Path
 
 from ..errors import InputError
+from ..paths import file_in_the_way
 from .formats import (KNEE_CONVENTIONS, build_export_osim, design_yaml_text, export_height,
                       export_mjcf_text, mot_table, muscle_table, pressure_limits, provenance)
 from .source import load_run_study, resolve_design, source_gaitsets
@@ -43,11 +44,11 @@ def _check_format(fmt, out: Path) -> str:
 def _check_out(out: Path) -> None:
     if out.exists() and out.is_dir():
         raise InputError(str(out), "--out", "is a folder; give a file name")
-    parent = out.parent
-    for p in (parent, *parent.parents):
+    in_the_way = file_in_the_way(out.parent)
+    if in_the_way is not None:
+        raise InputError(str(out), "--out", f"{in_the_way} is a file, not a folder")
+    for p in (out.parent, *out.parent.parents):
         if p.exists():
-            if not p.is_dir():
-                raise InputError(str(out), "--out", f"{p} is a file, not a folder")
             if not os.access(p, os.W_OK | os.X_OK):
                 raise InputError(str(out), "--out", f"cannot write in {p} (permission denied)")
             break

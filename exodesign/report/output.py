@@ -11,6 +11,7 @@ from importlib import metadata
 from pathlib import Path
 
 from ..errors import InputError
+from ..paths import file_in_the_way
 
 
 def check_out_folder(out, overwrite: bool = False) -> Path:
@@ -22,8 +23,9 @@ def check_out_folder(out, overwrite: bool = False) -> Path:
     shown = str(out)
     # absolute and normalised (".", "..", "a/../b"), without following symlinks
     out = Path(os.path.abspath(out))
-    if out.exists() and not out.is_dir():
-        raise InputError(shown, "--out", "exists and is not a folder")
+    p = file_in_the_way(out)
+    if p is not None:
+        raise InputError(shown, "--out", "exists and is not a folder" if p == out else f"{p} is a file, not a folder")
     if out.exists() and any(out.iterdir()) and not overwrite:
         raise InputError(shown, "--out", "folder exists and is not empty (use --overwrite)")
     cwd = Path(os.path.abspath(os.getcwd()))

@@ -1,0 +1,21 @@
+"""Output paths: whether a folder or file can be made where the user asked."""
+from __future__ import annotations
+
+from pathlib import Path
+
+from .errors import InputError
+
+
+def file_in_the_way(path) -> Path | None:
+    """``path`` or its nearest existing ancestor if that is a file (no folder can be made there)."""
+    for p in (Path(path), *Path(path).parents):
+        if p.exists():
+            return None if p.is_dir() else p
+    return None
+
+
+def require_folder_path(path, field: str = "--out") -> None:
+    """Raise InputError if a folder cannot be made at ``path`` because a file is in the way."""
+    p = file_in_the_way(path)
+    if p is not None:
+        raise InputError(str(path), field, "is a file, not a folder" if p == Path(path) else f"{p} is a file, not a folder")
