@@ -332,8 +332,13 @@ def optimize(study_file, out, resume, seed, trials, storage_url, workers, quiet)
         except KeyboardInterrupt:
             click.echo(f"interrupted: finished trials are stored in {run_dir}; continue with --resume", err=True)
             sys.exit(EXIT_INTERRUPTED)
-        write_run_folder(run_dir, study, study_file, problem, result.study, seed=seed_used,
-                         storage_url=result.storage_url, command=cmd, status="done")
+        try:
+            write_run_folder(run_dir, study, study_file, problem, result.study, seed=seed_used,
+                             storage_url=result.storage_url, command=cmd, status="done")
+        except KeyboardInterrupt:
+            click.echo(f"interrupted while writing the results: every trial is stored in {run_dir}; write them "
+                       f"with `exodesign report {shlex.quote(str(run_dir))}`", err=True)
+            sys.exit(EXIT_INTERRUPTED)
     except ExodesignError as e:
         if created:
             _remove_unused_run_dir(run_dir)
@@ -379,6 +384,9 @@ def report(run_dir):
         from .report.optimize_report import report_from_run_dir
 
         summary = report_from_run_dir(run_dir)
+    except KeyboardInterrupt:
+        click.echo(f"interrupted: the storage of {run_dir} is untouched; run the same command again", err=True)
+        sys.exit(EXIT_INTERRUPTED)
     except ExodesignError as e:
         _fail(str(e))
     click.echo(f"wrote the report of {run_dir}")

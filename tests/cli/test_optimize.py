@@ -84,3 +84,29 @@ def test_existing_run_is_refused_without_resume(default_study_run):
     r = run_cli("optimize", DEFAULT, "--out", default_study_run, "--quiet")
     assert r.returncode == 2
     assert len(r.stderr.strip().splitlines()) == 1 and "--resume" in r.stderr
+
+
+def test_ctrl_c_while_writing_the_results_exits_130_and_says_how_to_finish(tmp_path, monkeypatch):
+    """Ctrl-C after the search, while the run folder is written: exit 130, every trial stored, and
+    ``exodesign report`` then writes the results."""
+    import exodesign.report.optimize_report as orep
+
+    real = orep.write_run_folder
+
+    def interrupted(*a, **k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(orep, "write_run_folder", interrupted)
+    out = tmp_path / "run"
+    r = CliRunner().invoke(cli, ["optimize", str(DEFAULT), "--trials", "40", "--out", str(out), "--quiet"])
+    assert r.exit_code == 130, (r.output, r.exception)
+    assert f"exodesign report {out}" in r.stderr and "every trial is stored" in r.stderr
+    assert json.loads((out / "run.json").read_text())["trials_done"] == 40
+    monkeypatch.setattr(orep, "write_run_folder", real)
+    monkeypatch.setattr(orep, "report_from_run_dir", lambda *a, **k: (_ for _ in ()).throw(KeyboardInterrupt()))
+    r = CliRunner().invoke(cli, ["report", str(out)])
+    assert r.exit_code == 130 and "run the same command again" in r.stderr
+    monkeypatch.undo()
+    r = CliRunner().invoke(cli, ["report", str(out)])
+    assert r.exit_code in (0, 3), (r.output, r.exception)
+    assert len(pd.read_parquet(out / "trials.parquet")) == 40 and (out / "report.md").exists()
