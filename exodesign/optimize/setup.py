@@ -111,4 +111,12 @@ def build_problem(study: Study, study_dir=".", source: str = "<study>") -> Probl
         space = DesignSpaceMap(study.design_space, base)
     except ValueError as e:
         raise InputError(source, "design_space", str(e).removeprefix("design_space: ")) from None
-    return Problem(study, space, select_gaits(study, source, study_dir))
+    gaits = select_gaits(study, source, study_dir)
+    for q, req in enumerate(study.requirements):
+        pct = 100.0 * np.asarray(gaits[req.gait].phase)
+        lo, hi = req.phase_percent
+        if not np.any((pct >= lo) & (pct <= hi)):
+            raise InputError(source, f"requirements.{q}.phase_percent",
+                             f"{lo:g}–{hi:g} % holds no sample of the {req.gait} cycle (one every "
+                             f"{100.0 / (len(pct) - 1):g} %); the window is in percent of the cycle, 0–100")
+    return Problem(study, space, gaits)

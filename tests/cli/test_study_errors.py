@@ -81,6 +81,8 @@ CASES = [
     ("requirement_action", _edit(_set("requirements.0.action", "jumping")), "requirements.0.action"),
     ("requirement_both_torques", _edit(_set("requirements.0.torque_nm", 5.0)), "requirements.0"),
     ("requirement_window", _edit(_set("requirements.0.phase_percent", [80, 20])), "requirements.0"),
+    ("requirement_window_fraction", _edit(_set("requirements.0.phase_percent", [0.4, 0.6])),
+     "requirements.0.phase_percent"),
     ("requirement_gait_absent", _edit(lambda d: (d["gaits"].pop("walking"), d.update(objectives=["running_velocity"]))),
      "requirements.0"),
     ("unknown_objective", _edit(_set("objectives", ["comfort"])), "objectives.0"),
