@@ -304,12 +304,25 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
+#: Largest |along| or |offset| of an attachment in a design file [m]: the longest segment of a
+#: 2.5 m tall wearer is ≈ 0.6 m, so a larger value is a unit mistake.
+MAX_ATTACHMENT_COORDINATE_M = 1.0
+
+
 class AttachmentFile(_Strict):
     segment: Literal["pelvis", "thigh", "shank", "foot"]
     along_m: float = Field(allow_inf_nan=False)
     offset_m: float = Field(allow_inf_nan=False)
     along_scaling: Literal["height", "fixed"] = "height"
     offset_scaling: Literal["height", "fixed"] = "height"
+
+    @field_validator("along_m", "offset_m")
+    @classmethod
+    def _within_a_metre(cls, v):
+        if not -MAX_ATTACHMENT_COORDINATE_M <= v <= MAX_ATTACHMENT_COORDINATE_M:
+            raise ValueError(f"{v:g} m is more than {MAX_ATTACHMENT_COORDINATE_M:g} m from the joint "
+                             "(coordinates are in metres: centimetres or millimetres given?)")
+        return v
 
     def to_attachment(self) -> Attachment:
         return Attachment(self.segment, self.along_m, self.offset_m, self.along_scaling, self.offset_scaling)
@@ -331,7 +344,7 @@ class DesignFile(_Strict):
     name: str = "design"
     description: str = ""
     reference_height_m: float = Field(default=PAPER_MEAN_HEIGHT_M, gt=0.5, lt=2.5, allow_inf_nan=False)
-    pelvic_tilt_rad: float | None = Field(default=None, ge=-math.pi / 2, le=math.pi / 2, allow_inf_nan=False)
+    pelvic_tilt_rad: float | None = Field(default=None, allow_inf_nan=False)
     pelvic_tilt_deg: float | None = Field(default=None, ge=-90, le=90, allow_inf_nan=False)
     tendon: Literal["standing", "fixed"] = "standing"
     muscles: dict[str, MuscleFile]
@@ -354,6 +367,13 @@ class DesignFile(_Strict):
             segs = [p.segment for p in m.via]
             if any(s not in (prox, dist) for s in segs) or segs != sorted(segs, key=lambda s: s != prox):
                 raise ValueError(f"{name}.via points must lie on the {prox} (first) or the {dist} (after)")
+        return v
+
+    @field_validator("pelvic_tilt_rad")
+    @classmethod
+    def _radians(cls, v):
+        if v is not None and not -math.pi / 2 <= v <= math.pi / 2:
+            raise ValueError(f"{v:g} rad is beyond ±π/2 (radians: degrees given? use pelvic_tilt_deg)")
         return v
 
     @model_validator(mode="after")
