@@ -55,8 +55,13 @@ class GaitFile(_Strict):
     subject_id: str | None = None
     knee_sign: Literal["flexion_positive", "flexion_negative"] | None = None
     model: Literal["gait2392", "gait2354", "hamner", "rajagopal"] | None = None
-    duration_s: float | None = Field(default=None, gt=0.2, lt=5.0)
+    duration_s: float | None = Field(default=None, gt=0.2, lt=5.0,
+                                     description="cycle duration [s] of phase-normalised files")
     speed_mps: float | None = Field(default=None, gt=0, lt=15)
+    grf: str | None = Field(default=None, description="OpenSim .mot of ground reaction forces (relative to the "
+                                                      "study file): time-based files are cut at its heel strikes")
+    events_s: list[float] | None = Field(default=None, min_length=2,
+                                         description="heel-strike times [s] that cut time-based files into cycles")
 
 
 class PopulationSpec(_Strict):

@@ -41,7 +41,7 @@ def _angle_column(source, labels, angle, units):
     if col == angle:
         if units is None:
             raise GaitDataError(source, col, "unit not stated: name the column "
-                                             f"{angle}_deg/_rad or pass units='deg'|'rad'")
+                                             f"{angle}_deg or {angle}_rad (in Python: units='deg'|'rad')")
         return col, UNITS[units]
     deg = col.endswith("_deg")
     if units is not None and UNITS[units] != deg:

@@ -403,6 +403,11 @@ def load_population(name: str = "default", n_samples: int = 101) -> Population:
 
 # ---------------------------------------------------------------- user files
 
+#: Plausible duration of one stride [s] per gait, for a record taken whole as one cycle (no GRF,
+#: no events): outside it the record is several strides or part of one.
+STRIDE_DURATION_S = {"walking": (0.6, 2.5), "running": (0.4, 1.5)}
+
+
 def load_gait_files(paths, *, gait: str, height_m: float, subject_id: str | None = None,
                     mass_kg: float = np.nan, sex: str = "?", age: float = np.nan,
                     leg_length_m: float | None = None, side: str = "R",
@@ -421,8 +426,11 @@ def load_gait_files(paths, *, gait: str, height_m: float, subject_id: str | None
       Alexander (1984) from ``speed_mps`` and ``leg_length_m`` (default 0.530·H);
     - time-based files: cut at ``events`` [s], or at heel strikes of ``grf`` (a .mot path;
       column ``grf_column``, default ``ground_force_vy`` for R, ``1_ground_force_vy`` for L),
-      else the whole file is one cycle; durations from the time column ("time_column").
+      else the whole file is one cycle, which must last a plausible stride
+      (:data:`STRIDE_DURATION_S`); durations from the time column ("time_column"), so
+      ``duration_s`` is refused there.
 
+    ``mass_kg`` [kg], ``duration_s`` [s] and ``speed_mps`` [m/s] are checked for plausibility.
     The subject is marked adult unless ``age`` < 18 is given.
     """
     if isinstance(paths, (str, Path)):
@@ -434,6 +442,13 @@ def load_gait_files(paths, *, gait: str, height_m: float, subject_id: str | None
     if not (0.5 < height_m < 2.5):
         raise GaitDataError(str(paths[0]), "height_m", f"implausible body height {height_m} m "
                                                        "(expected metres, 0.5-2.5)")
+    mass_kg = float(mass_kg)
+    if not np.isnan(mass_kg) and not (5.0 < mass_kg < 300.0):
+        raise GaitDataError(str(paths[0]), "mass_kg", f"implausible body mass {mass_kg:g} kg (expected kilograms, 5-300)")
+    if duration_s is not None and not (0.2 < float(duration_s) < 5.0):
+        raise GaitDataError(str(paths[0]), "duration_s", f"implausible cycle duration {duration_s:g} s (0.2-5)")
+    if speed_mps is not None and not (0.0 < float(speed_mps) < 15.0):
+        raise GaitDataError(str(paths[0]), "speed_mps", f"implausible speed {speed_mps:g} m/s (0-15)")
     sid = subject_id or f"user-{paths[0].stem}"
     h_leg = float(leg_length_m) if leg_length_m is not None else float(
         leg_length_from_height(height_m))
@@ -458,14 +473,18 @@ def load_gait_files(paths, *, gait: str, height_m: float, subject_id: str | None
             elif speed_mps is not None:
                 d, ds = float(alexander_stride_duration(speed_mps, h_leg)), "alexander1984"
             else:
-                raise GaitDataError(str(p), "phase", "phase-normalised file: pass duration_s "
-                                                     "[s] or speed_mps [m/s] for the duration")
+                raise GaitDataError(str(p), "phase", "phase-normalised file: give the cycle duration "
+                                                     "(--duration-s, duration_s [s]) or the speed "
+                                                     "(--speed-mps, speed_mps [m/s])")
             angles.append(closed)
             durs.append([d])
             dsrc.append([ds])
             gaps.append(gap)
             sources.append([str(p)])
             continue
+        if duration_s is not None:
+            raise GaitDataError(str(p), "duration_s", "the file has a time column, so each cycle's duration comes "
+                                                      "from it; a duration is for phase-normalised files only")
         if events is not None:
             ev = np.asarray(events, dtype=np.float64)
         elif grf is not None:
@@ -476,6 +495,14 @@ def load_gait_files(paths, *, gait: str, height_m: float, subject_id: str | None
         else:
             t = np.asarray(series.time_s)
             ev = np.array([t[0], t[-1]])
+            lo, hi = STRIDE_DURATION_S[gait]
+            if not (lo <= t[-1] - t[0] <= hi):
+                raise GaitDataError(str(p), "time", f"the record lasts {t[-1] - t[0]:.2f} s; with no ground "
+                                                    f"reaction forces or events it would be one {gait} cycle, but a "
+                                                    f"{gait} stride lasts {lo:g}-{hi:g} s: give the ground reaction "
+                                                    "forces (--grf; grf: in a study's population.files) or heel-"
+                                                    "strike times (events_s:) to cut the strides, or cut the file "
+                                                    "to one cycle")
         cut = cut_cycles(series, ev, n_samples)
         if cut.angles.shape[0] == 0:
             raise GaitDataError(str(p), "time", "no whole cycle between the events inside "

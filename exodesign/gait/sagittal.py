@@ -101,9 +101,9 @@ def resolve_knee_sign(source, knee_label: str, knee_joint: str | None,
                 return sign, f"joint name {knee_joint!r} (Rajagopal walker knee)"
     raise GaitDataError(source, knee_label,
                         "ambiguous knee sign: knee_angle is negative in flexion in gait2392/"
-                        "Hamner models and positive in Rajagopal models; pass "
-                        "knee_sign='flexion_positive'|'flexion_negative' or "
-                        "model='gait2392'|'rajagopal'")
+                        "Hamner models and positive in Rajagopal models; give the knee sign (--knee-sign, "
+                        "knee_sign=: flexion_positive|flexion_negative) or the model (--model, model=: "
+                        "gait2392|gait2354|hamner|rajagopal)")
 
 
 def sagittal_angles(table: OpenSimTable | str, side: str = "R", *, knee_sign: str | None = None,

@@ -147,8 +147,8 @@ def check_knee_sign(source, knee_rad, label: str, knee_sign: str | None) -> None
     if k.size and np.nanmax(k) < 5.0 and np.nanmin(k) < -20.0:
         raise GaitDataError(source, label,
                             f"knee flexion spans {np.nanmin(k):.0f}..{np.nanmax(k):.0f} deg with "
-                            f"knee_sign={knee_sign!r}: looks negative in flexion; use "
-                            "knee_sign='flexion_negative' (model='gait2392')")
+                            f"knee sign {knee_sign!r}: looks negative in flexion; use --knee-sign "
+                            "flexion_negative (knee_sign=; or --model gait2392)")
 
 
 def max_step(angles) -> np.ndarray:

@@ -58,7 +58,14 @@ def _user_gaitsets(spec, study_dir: Path, source: str) -> dict:
         missing = [p for p in paths if not Path(p).exists()]
         if missing:
             raise InputError(source, f"population.files.{i}.paths", f"file not found: {missing[0]}")
-        kw = {k: v for k, v in f.model_dump().items() if k not in ("paths",) and v is not None}
+        kw = {k: v for k, v in f.model_dump().items() if k not in ("paths", "grf", "events_s") and v is not None}
+        if f.grf is not None:
+            grf = f.grf if Path(f.grf).is_absolute() else str(Path(study_dir) / f.grf)
+            if not Path(grf).exists():
+                raise InputError(source, f"population.files.{i}.grf", f"file not found: {grf}")
+            kw["grf"] = grf
+        if f.events_s is not None:
+            kw["events"] = f.events_s
         per_gait.setdefault(f.gait, []).append(load_gait_files(paths, **kw))
     return {g: (v[0] if len(v) == 1 else GaitSet.concat(*v)) for g, v in per_gait.items()}
 

@@ -36,6 +36,11 @@ def test_opensim_file_cut_at_heel_strikes(tmp_path):
     (("--height-m", "1.8"), "--gait"),
     (("--gait", "walking", "--height-m", "1.8"), "knee_angle_r"),          # knee sign not said
     (("--gait", "walking", "--height-m", "180", "--model", "gait2392"), "height_m"),  # cm as m
+    (("--gait", "walking", "--height-m", "1.8", "--knee-sign", "flexion_positive"), "--knee-sign"),  # wrong sign
+    (("--gait", "walking", "--height-m", "1.8", "--model", "gait2392", "--grf", GRF, "--mass-kg", "-3"), "mass_kg"),
+    (("--gait", "walking", "--height-m", "1.8", "--model", "gait2392", "--grf", GRF, "--duration-s", "1.1"),
+     "duration_s"),                                                           # the file has a time column
+    (("--gait", "walking", "--height-m", "1.8", "--model", "gait2392"), "3.5"),   # 3.5 s: several strides, no GRF
 ])
 def test_bad_user_data_is_one_line_and_writes_nothing(tmp_path, args, field):
     out = tmp_path / "out"

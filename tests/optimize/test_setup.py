@@ -86,12 +86,23 @@ def test_own_gait_files_join_the_population(tmp_path):
     (tmp_path / "s.yaml").write_text(
         "name: s\npopulation:\n  subjects: ['wbds-walk-s0*', 'fukuchi-run-g01s0*']\n  files:\n"
         "    - {paths: [gait2392_subject01_walk1_ik.mot], gait: walking, height_m: 1.803, mass_kg: 72.6,\n"
-        "       subject_id: me, model: gait2392}\n"
+        "       subject_id: me, model: gait2392, grf: gait2392_subject01_walk1_grf.mot}\n"
         "design_space: {variables: [{delta_m: [-0.01, 0.01]}]}\n")
     study, folder = load_study(tmp_path / "s.yaml")
     g = select_gaits(study, str(tmp_path / "s.yaml"), folder)
     assert g["walking"].n_subjects == 10 and "me" in list(g["walking"].subjects["subject_id"])
-    (tmp_path / "s.yaml").write_text((tmp_path / "s.yaml").read_text().replace("gait2392_subject01", "nope"))
+    me = g["walking"].select(subject_ids=["me"])
+    assert me.n_cycles[0] >= 1 and 0.9 < me.duration_s[0] < 1.4      # strides cut at the GRF heel strikes
+    text = (tmp_path / "s.yaml").read_text()
+    (tmp_path / "s.yaml").write_text(text.replace(", grf: gait2392_subject01_walk1_grf.mot", ""))
+    study, folder = load_study(tmp_path / "s.yaml")
+    with pytest.raises(InputError, match="time: the record lasts 3.*one walking cycle"):
+        select_gaits(study, "s.yaml", folder)          # the whole 3.5 s record is not one stride
+    (tmp_path / "s.yaml").write_text(text.replace("grf: gait2392_subject01_walk1_grf", "grf: nope_grf"))
+    study, folder = load_study(tmp_path / "s.yaml")
+    with pytest.raises(InputError, match="population.files.0.grf"):
+        select_gaits(study, "s.yaml", folder)
+    (tmp_path / "s.yaml").write_text(text.replace("gait2392_subject01_walk1_ik", "nope"))
     study, folder = load_study(tmp_path / "s.yaml")
     with pytest.raises(InputError, match="population.files.0.paths"):
         select_gaits(study, "s.yaml", folder)
