@@ -66,7 +66,10 @@ def parse_heights(text, source: str = "<command line>", field_name: str = "--hei
                 raise bad(f"{n} heights; at most {MAX_HEIGHTS}")
             cm = a + st * np.arange(n)
         else:
-            cm = np.array([float(p) for p in s.split(",") if p != ""])
+            items = s.split(",")
+            if any(p.strip() == "" for p in items):
+                raise bad(f"an empty item in the list {text!r}")
+            cm = np.array([float(p) for p in items])
     except InputError:
         raise
     except ValueError:
@@ -85,8 +88,10 @@ def _check_heights(h, source, field_name, unit="m") -> np.ndarray:
         raise InputError(source, field_name, f"{len(h)} heights; at most {MAX_HEIGHTS}")
     out = h[(h <= 0.5) | (h >= 2.5)]
     if len(out):
-        raise InputError(source, field_name, f"height {f * out[0]:g} {unit} is outside {50 * f / 100:g}–{250 * f / 100:g} {unit}"
-                         if unit == "cm" else f"height {out[0]:g} m is outside 0.5–2.5 m (heights are metres here)")
+        if unit == "cm":
+            hint = " (heights are centimetres here: metres given?)" if 0.5 <= f * out[0] <= 2.5 else ""
+            raise InputError(source, field_name, f"height {f * out[0]:g} cm is outside 50–250 cm{hint}")
+        raise InputError(source, field_name, f"height {out[0]:g} m is outside 0.5–2.5 m (heights are metres here)")
     u = np.unique(np.round(h, 6))
     if len(u) != len(h):
         raise InputError(source, field_name, "a height repeats")

@@ -182,7 +182,8 @@ def test_parse_heights(text, cm):
 
 @pytest.mark.parametrize("text, msg", [("", "empty"), ("150:200", "start:stop:step"), ("150:200:0", "step must be > 0"),
                                        ("200:150:5", "below start"), ("abc", "not numbers"), ("150,150", "repeats"),
-                                       ("30:60:10", "outside"), ("150:200:0.1", "at most")])
+                                       ("30:60:10", "outside"), ("150:200:0.1", "at most"),
+                                       ("1.70:1.80:0.05", "metres given?"), ("170,,180", "empty item")])
 def test_bad_heights_name_the_file_and_the_option(text, msg, study_file, tmp_path):
     with pytest.raises(InputError) as e:
         run_sweep(study_file, text, tmp_path / "bad", figures=False, sizes=False)
