@@ -485,11 +485,17 @@ def imu(files, mapping, out, plot, n_steps, side, n_samples, static_s, events, o
     import matplotlib
 
     matplotlib.use("Agg")
+    import warnings
+
     from .imu.command import run_imu
+    from .imu.records import ImuWarning
 
     try:
-        run_imu(files, mapping, out, plot=plot, n_steps=n_steps, side=side, n_samples=n_samples,
-                static_s=static_s, events=events, overwrite=overwrite, echo=click.echo)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ImuWarning)      # said once, as "warning: …" on stderr
+            run_imu(files, mapping, out, plot=plot, n_steps=n_steps, side=side, n_samples=n_samples,
+                    static_s=static_s, events=events, overwrite=overwrite, echo=click.echo,
+                    warn=lambda s: click.echo(s, err=True))
     except ExodesignError as e:
         _fail(str(e))
 

@@ -15,7 +15,7 @@ from .pipeline import process_imu
 
 def run_imu(files, mapping, out, plot: bool = False, n_steps: int | None = 30, side: str = "both",
             *, n_samples: int = 101, static_s=None, events: str = "auto",
-            overwrite: bool = False, echo=None) -> Path:
+            overwrite: bool = False, echo=None, warn=None) -> Path:
     """Read IMU ``files`` with the ``mapping`` file, write the gait file ``out`` (.csv).
 
     Parameters
@@ -32,6 +32,8 @@ def run_imu(files, mapping, out, plot: bool = False, n_steps: int | None = 30, s
     events : heel strikes from the "foot" (default, "auto") or the "shank" sensor.
     overwrite : replace an existing ``out``.
     echo : optional callable for a short report (e.g. ``click.echo``).
+    warn : optional callable for each warning line (default: ``echo``); the warnings are also
+        issued as :class:`~exodesign.imu.records.ImuWarning`.
 
     Returns the path of the gait file. Bad input raises :class:`~exodesign.errors.InputError`
     (one line naming file and field); nothing is written then.
@@ -70,7 +72,7 @@ def run_imu(files, mapping, out, plot: bool = False, n_steps: int | None = 30, s
                  f"{p['n_cycles'] - p['n_accepted']} rejected), cycle {p['duration_s']:.2f} s, "
                  f"knee flexion peak {p['knee_flexion_peak_deg']:.1f} deg")
         for w in result.warnings:
-            echo(f"warning: {w}")
+            (warn or echo)(f"warning: {w}")
         echo(f"wrote {out} (cadence {result.cadence_steps_per_min:.1f} steps/min, "
              f"cycle {result.duration_s:.2f} s)")
     return out
