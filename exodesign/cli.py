@@ -334,7 +334,7 @@ def optimize(study_file, out, resume, seed, trials, storage_url, workers, quiet)
             sys.exit(EXIT_INTERRUPTED)
         try:
             write_run_folder(run_dir, study, study_file, problem, result.study, seed=seed_used,
-                             storage_url=result.storage_url, command=cmd, status="done")
+                             storage_url=result.storage_url, command=cmd, status="completed")
         except KeyboardInterrupt:
             click.echo(f"interrupted while writing the results: every trial is stored in {run_dir}; write them "
                        f"with `exodesign report {shlex.quote(str(run_dir))}`", err=True)

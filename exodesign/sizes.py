@@ -484,13 +484,16 @@ class SizeChart:
         return len(self.sizes)
 
     def table(self) -> pd.DataFrame:
-        """One row per size: range, candidate, rest lengths, ε0 / shared tendon, tendon range, boundaries."""
+        """One row per size: range, candidate, objectives (``walking_velocity_mps`` …), rest lengths,
+        ε0 / shared tendon, tendon range, boundaries."""
+        from .optimize.pareto import OBJECTIVE_COLUMNS
+
         rows = []
         for s in self.sizes:
             r = {"size": s.number, "height_min_cm": 100 * s.height_range_m[0], "height_max_cm": 100 * s.height_range_m[1],
                  "candidate": s.candidate_name, "sized_for_min_cm": 100 * s.sized_on_m[0],
                  "sized_for_max_cm": 100 * s.sized_on_m[1]}
-            r.update({f"{o}": v for o, v in s.objectives.items()})
+            r.update({OBJECTIVE_COLUMNS[o]: v for o, v in s.objectives.items()})
             for m, mn in enumerate(MUSCLE_NAMES):
                 r[f"size.{mn}"] = s.sizes[m]
                 r[f"rest_length_m.{mn}"] = float(s.rest_length[m])

@@ -209,7 +209,7 @@ def _optimize_height(study_h, problem_h, run_dir: Path, marker: dict, plan: str,
     res = run_study(study_h, problem_h, run_dir, resume=(plan == "resume"), seed=seed_used, trials=trials,
                     progress=False)
     write_run_folder(run_dir, study_h, None, problem_h, res.study, seed=seed_used, storage_url=res.storage_url,
-                     command=command, status="done", make_figures=make_figures, extra_metadata=extra)
+                     command=command, status="completed", make_figures=make_figures, extra_metadata=extra)
     return time.perf_counter() - t0
 
 
@@ -519,7 +519,7 @@ def run_sweep(study_path, heights, out=None, *, trials: int | None = None, desig
         if k in problems:
             _summarize(run, problems[k][1])
             say(f"{run.label}: {run.n_trials} trials, {run.n_feasible} feasible, "
-                f"{run.pareto_sizes.get('both', 0)} on the `both` front")
+                f"{run.pareto_sizes.get('both', 0)} on the 'both' front")
         else:
             run.row = {"height_cm": 100 * run.height_m, "height_m": run.height_m, "status": run.status,
                        "run_dir": "", **{f"n_subjects.{g}": n for g, n in run.n_subjects.items()}, "note": run.note}

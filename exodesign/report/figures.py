@@ -51,8 +51,8 @@ def joint_and_length_change(kin, gait, gait_name: str, design_index: int = 0):
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel("gait cycle [%]")
     axes[-1].set_xlim(0, 100)
-    fig.suptitle(f"Joint angles and muscle length changes, {gait_name} "
-                 f"(mean ± SD over {ang.shape[0]} subjects)", fontsize=10)
+    over = f"(mean ± SD over {ang.shape[0]} subjects)" if ang.shape[0] != 1 else "(one subject)"
+    fig.suptitle(f"Joint angles and muscle length changes, {gait_name} {over}", fontsize=10)
     return fig
 
 

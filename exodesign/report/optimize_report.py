@@ -205,7 +205,7 @@ def _trial_counts(optuna_study) -> dict:
 
 # ---- the run folder ---------------------------------------------------------------------------------
 def write_run_folder(run_dir, study, study_path, problem, optuna_study, *, seed=None, storage_url=None,
-                     command: str = "", status: str = "complete", wall_time_s: float | None = None,
+                     command: str = "", status: str = "completed", wall_time_s: float | None = None,
                      make_figures: bool = True, extra_metadata: dict | None = None) -> dict:
     """Write the results of a run into ``run_dir`` (next to its storage, which is not touched).
 
@@ -678,7 +678,7 @@ def _report_md(study, problem, table, sets, least, ev, row_of, rec, hv, check, m
           "★ marks the knee point (closest to the utopia point after min–max normalising each objective "
           "over the set).\n\n")
     for name, ps in sets.items():
-        s += f"### `{name}`: {', '.join(ps.objectives)} — {len(ps)} designs (`pareto_{name}.csv`)\n\n"
+        s += f"### `{name}`: {', '.join(ps.objectives)} — {len(ps)} design{'' if len(ps) == 1 else 's'} (`pareto_{name}.csv`)\n\n"
         if len(ps):
             s += _pareto_table(ps, problem, ev, row_of) + "\n"
         else:

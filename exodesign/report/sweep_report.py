@@ -233,7 +233,7 @@ def fig_runs(table):
     if "hypervolume" in table:
         ax.plot(h, table["hypervolume"].to_numpy(float), "o-", color="k", label="hypervolume (both)")
     ax.set_xlabel("body height [cm]")
-    ax.set_ylabel("hypervolume of the `both` set")
+    ax.set_ylabel("hypervolume of the 'both' set")
     ax.grid(alpha=0.3)
     if "n_feasible" in table and "n_trials" in table:
         ax2 = ax.twinx()
@@ -269,7 +269,7 @@ def fig_pareto(pareto, objectives):
         ax.grid(alpha=0.3)
     if len(hs):
         axes[0][0].legend(fontsize=6, ncol=2)
-    fig.suptitle("`both` Pareto set of each height (★ recommended)", fontsize=10)
+    fig.suptitle("'both' Pareto set of each height (★ recommended)", fontsize=10)
     return fig
 
 
