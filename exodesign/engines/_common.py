@@ -69,7 +69,7 @@ def leg_geometry(design: Design, height: float) -> LegGeometry:
         pts = []
         n = len(m.points)
         for k, att in enumerate(m.points):
-            tag = "origin" if k == 0 else ("insertion" if k == n - 1 else f"via{k}")
+            tag = "origin" if k == 0 else ("insertion" if k == n - 1 else f"via{k - 1}")   # via0 first, as in studies
             x, z = (float(v) for v in att.local(ratio))
             pts.append(PathPoint(att.segment, f"{MUSCLE_NAMES[i]}-{tag}", x, z))
         paths.append(tuple(pts))

@@ -84,8 +84,10 @@ def test_hinge_signs_and_tilt(design, random_poses):
                         abs(x[1]))
         for i, mu in enumerate(design.muscles):
             for k in range(len(mu.points)):
-                tag = "origin" if k == 0 else ("insertion" if k == len(mu.points) - 1 else f"via{k}")
-                x = d.site_xpos[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, f"{mu.name}-{tag}")]
+                tag = "origin" if k == 0 else ("insertion" if k == len(mu.points) - 1 else f"via{k - 1}")
+                sid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, f"{mu.name}-{tag}")
+                assert sid >= 0, f"{mu.name}-{tag}"
+                x = d.site_xpos[sid]
                 px, pz = ref["muscles"][i][k][0]
                 worst = max(worst, abs(x[0] - px), abs(x[2] - pz), abs(x[1]))
     record("mujoco", "point positions [m]", worst)
