@@ -501,11 +501,25 @@ def imu(files, mapping, out, plot, n_steps, side, n_samples, static_s, events, o
 
 
 def main(argv=None):
-    """Console-script entry point."""
+    """Console-script entry point: usage errors as one line (exit 2), Ctrl-C as exit 130."""
     try:
-        cli.main(args=argv, prog_name="exodesign", standalone_mode=True)
+        code = cli.main(args=argv, prog_name="exodesign", standalone_mode=False)
+    except getattr(click.exceptions, "NoArgsIsHelpError", ()) as e:      # bare `exodesign`: the help
+        click.echo(e.ctx.get_help())
+        sys.exit(0)
+    except click.UsageError as e:
+        where = e.ctx.command_path if e.ctx is not None else "exodesign"
+        click.echo(f"error: {where}: {e.format_message()} (see '{where} --help')", err=True)
+        sys.exit(2)
+    except click.ClickException as e:
+        click.echo(f"error: {e.format_message()}", err=True)
+        sys.exit(e.exit_code)
+    except click.exceptions.Abort:
+        click.echo("interrupted", err=True)
+        sys.exit(EXIT_INTERRUPTED)
     except ExodesignError as e:  # pragma: no cover - commands catch their own
         _fail(str(e))
+    sys.exit(code if isinstance(code, int) else 0)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -57,3 +57,21 @@ def test_missing_out_is_a_usage_error(tmp_path):
     r = run_cli("evaluate", cwd=tmp_path)
     assert r.returncode == 2 and "--out" in r.stderr and "Traceback" not in r.stderr
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("args, says", [
+    (("optimize", "studies/default.yaml", "--trials", "0"), "'--trials': 0 is not in the range"),
+    (("optimize",), "Missing argument 'STUDY_FILE'"),
+    (("frobnicate",), "No such command 'frobnicate'"),
+    (("export", "runs/x", "--format", "stl", "--out", "x.stl"), "'--format': 'stl' is not one of"),
+])
+def test_usage_errors_are_one_line_exit_2(args, says):
+    r = run_cli(*args)
+    assert r.returncode == 2 and r.stdout == ""
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: exodesign") and says in lines[0], r.stderr
+
+
+def test_bare_command_shows_the_help():
+    r = run_cli()
+    assert r.returncode == 0 and "Usage:" in r.stdout and "optimize" in r.stdout and r.stderr == ""
