@@ -5,6 +5,8 @@ and the field (column, key) at fault; the CLI prints ``str(error)`` and exits no
 """
 from __future__ import annotations
 
+import re
+
 
 class ExodesignError(Exception):
     """Base class of all errors exodesign raises on bad input."""
@@ -37,3 +39,17 @@ class GaitDataError(InputError):
 
 class DesignError(InputError):
     """A design file or object that is malformed or physically impossible."""
+
+
+def field_and_message(err) -> tuple[str | None, str]:
+    """(field path, message) of one pydantic error; a whole-model check names its field as
+    ``"field.path: message"``."""
+    loc = ".".join(str(p) for p in err["loc"])
+    msg = err["msg"].replace("Value error, ", "")
+    if not loc:
+        m = re.match(r"^([A-Za-z_][\w.]*): (.*)$", msg)
+        if m:
+            loc, msg = m.group(1), m.group(2)
+    if isinstance(err.get("input"), (str, int, float, bool)) and err["type"] != "value_error":
+        msg += f" (got {err['input']!r})"
+    return loc or None, msg

@@ -31,7 +31,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from .anthropometry import HEIGHT_RATIOS, PAPER_MEAN_HEIGHT_M
-from .errors import DesignError
+from .errors import DesignError, field_and_message
 
 SEGMENTS = ("pelvis", "thigh", "shank", "foot")
 JOINTS = ("hip", "knee", "ankle")
@@ -266,11 +266,7 @@ class Design:
         try:
             f = DesignFile.model_validate(data)
         except ValidationError as e:
-            err = e.errors()[0]
-            loc = ".".join(str(p) for p in err["loc"]) or "<root>"
-            msg = err["msg"].replace("Value error, ", "")
-            if isinstance(err.get("input"), (str, int, float, bool)) and err["type"] != "value_error":
-                msg += f" (got {err['input']!r})"
+            loc, msg = field_and_message(e.errors()[0])
             if loc == "muscles" and msg.split(" ")[0].count(".") == 1:   # "hamstring.origin must …"
                 loc, msg = f"muscles.{msg.split(' ')[0]}", msg.split(" ", 1)[1]
             raise DesignError(source, loc, msg) from None
@@ -379,7 +375,7 @@ class DesignFile(_Strict):
     @model_validator(mode="after")
     def _tilt(self):
         if (self.pelvic_tilt_rad is None) == (self.pelvic_tilt_deg is None):
-            raise ValueError("give exactly one of pelvic_tilt_rad, pelvic_tilt_deg")
+            raise ValueError("pelvic_tilt_rad: give exactly one of pelvic_tilt_rad, pelvic_tilt_deg")
         return self
 
     def to_design(self) -> Design:

@@ -16,7 +16,7 @@ from typing import Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from .errors import InputError
+from .errors import InputError, field_and_message
 from .geometry import MUSCLE_NAMES
 
 StudyError = InputError
@@ -223,21 +223,17 @@ class Study(_Strict):
     def _consistent(self):
         for obj in self.objectives:
             if obj.endswith("_velocity") and obj.split("_")[0] not in self.gaits:
-                raise ValueError(f"objective {obj} needs gaits.{obj.split('_')[0]}")
+                raise ValueError(f"objectives: {obj} needs gaits.{obj.split('_')[0]}")
         if "torque_margin" in self.objectives and not self.requirements:
-            raise ValueError("objective torque_margin needs at least one requirement")
+            raise ValueError("objectives: torque_margin needs at least one requirement")
         if len(set(self.objectives)) != len(self.objectives):
-            raise ValueError("objectives repeat")
+            raise ValueError("objectives: an objective repeats")
         for i, r in enumerate(self.requirements):
             if r.gait not in self.gaits:
                 raise ValueError(f"requirements.{i}: gait {r.gait} is not in gaits")
         if self.optimizer.algorithm == "nsga3" and len(self.objectives) < 2:
-            raise ValueError("nsga3 needs at least two objectives")
+            raise ValueError("optimizer.algorithm: nsga3 needs at least two objectives")
         return self
-
-
-def _loc(err) -> str:
-    return ".".join(str(p) for p in err["loc"]) or "<root>"
 
 
 def load_study(path) -> tuple[Study, Path]:
@@ -265,11 +261,7 @@ def study_from_dict(data: dict, source: str = "<study>") -> Study:
     try:
         return Study.model_validate(data)
     except ValidationError as e:
-        err = e.errors()[0]
-        msg = err["msg"].replace("Value error, ", "")
-        if isinstance(err.get("input"), (str, int, float, bool)) and err["type"] != "value_error":
-            msg += f" (got {err['input']!r})"
-        raise StudyError(source, _loc(err), msg) from None
+        raise StudyError(source, *field_and_message(e.errors()[0])) from None
 
 
 def study_json_schema() -> dict:

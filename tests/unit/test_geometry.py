@@ -51,7 +51,7 @@ def test_tilt_in_degrees_is_accepted(paper):
     (lambda d: d["muscles"]["iliopsoas"]["origin"].update(along_m="far"), "muscles.iliopsoas.origin.along_m"),
     (lambda d: d["muscles"]["gastrocnemius"]["insertion"].update(offset_scaling="weight"),
      "muscles.gastrocnemius.insertion.offset_scaling"),
-    (lambda d: d.update(pelvic_tilt_deg=12.0), "<root>"),
+    (lambda d: d.update(pelvic_tilt_deg=12.0), "pelvic_tilt_rad"),
     (lambda d: d.update(tendon="elastic"), "tendon"),
     (lambda d: d.update(colour="red"), "colour"),
     (lambda d: d["muscles"]["hamstring"].update(diameter_m=float("nan")), "muscles.hamstring.diameter_m"),
