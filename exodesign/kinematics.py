@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .errors import InputError
 from .geometry import MUSCLE_JOINT, DesignBatch
 
 try:  # numba is a hard dependency; the fallback keeps the pure-numpy path usable while debugging
@@ -226,16 +227,48 @@ class Peaks:
         return ((self.path_length_max - self.tendon_length) - l0) / l0
 
 
-def _gait_arrays(gait, rates=None, heights=None):
-    """(angles [S,T,3], rates [S,T,3], heights [S]) from a GaitSet or explicit arrays."""
+#: Largest |joint angle| [rad] and |joint rate| [rad/s] taken as real: beyond them the values
+#: are degrees (a sagittal joint angle never exceeds 180°; 100 rad/s ≈ 5700°/s).
+MAX_ANGLE_RAD = np.pi
+MAX_RATE_RAD_S = 100.0
+
+
+def gait_arrays(gait, rates=None, heights=None):
+    """(angles [S,T,3] rad, rates [S,T,3] rad/s, heights [S] m) float64 from a GaitSet or arrays.
+
+    Raises :class:`~exodesign.errors.InputError` naming the argument for a missing, misshapen,
+    non-finite or implausible array (degrees for radians, centimetres for metres)."""
     if rates is None and heights is None and hasattr(gait, "angles"):
-        return (np.asarray(gait.angles, np.float64), np.asarray(gait.rates, np.float64),
-                np.asarray(gait.height_m, np.float64))
-    angles = np.asarray(gait, np.float64)
+        angles, rates, heights = gait.angles, gait.rates, gait.height_m
+    else:
+        angles = gait
+    try:
+        angles = np.asarray(angles, np.float64)
+    except (TypeError, ValueError):
+        raise InputError("angles", None, f"expected an array [S, T, 3] rad or a GaitSet, got {type(gait).__name__}") from None
     if angles.ndim != 3 or angles.shape[-1] != 3:
-        raise ValueError("angles must be [S, T, 3] rad")
-    rates = np.broadcast_to(np.asarray(rates, np.float64), angles.shape)
-    heights = np.broadcast_to(np.asarray(heights, np.float64), angles.shape[:1])
+        raise InputError("angles", None, f"must be [S, T, 3] rad (subjects, samples, hip/knee/ankle), got shape {angles.shape}")
+    if rates is None or heights is None:
+        raise InputError("rates" if rates is None else "heights", None,
+                         "required with an angle array (rates [S, T, 3] rad/s, heights [S] m); or pass a GaitSet")
+    r, h = np.asarray(rates, np.float64), np.asarray(heights, np.float64)
+    try:
+        rates = np.broadcast_to(r, angles.shape)
+    except ValueError:
+        raise InputError("rates", None, f"must be [S, T, 3] rad/s like the angles {angles.shape}, got shape {r.shape}") from None
+    if h.ndim > 1 or (h.ndim == 1 and h.shape[0] not in (1, angles.shape[0])):
+        raise InputError("heights", None, f"must be [S={angles.shape[0]}] m, got shape {h.shape}")
+    heights = np.broadcast_to(h, angles.shape[:1])
+    for name, a in (("angles", angles), ("rates", rates), ("heights", heights)):
+        if not np.all(np.isfinite(a)):
+            raise InputError(name, None, "holds NaN or infinite values")
+    if angles.size and np.abs(angles).max() > MAX_ANGLE_RAD:
+        raise InputError("angles", None, f"|angle| up to {np.abs(angles).max():.3g}: radians expected (degrees given?)")
+    if rates.size and np.abs(rates).max() > MAX_RATE_RAD_S:
+        raise InputError("rates", None, f"|rate| up to {np.abs(rates).max():.3g}: rad/s expected (deg/s given?)")
+    if heights.size and not (np.all(heights > 0.5) and np.all(heights < 2.5)):
+        bad = heights[~((heights > 0.5) & (heights < 2.5))][0]
+        raise InputError("heights", None, f"body height {bad:g}: metres expected, 0.5–2.5 (centimetres given?)")
     return angles, rates, heights
 
 
@@ -253,7 +286,7 @@ def evaluate(designs, gait, rates=None, heights=None) -> Kinematics:
     Kinematics with arrays [B, S, T, 6]
     """
     batch = as_batch(designs)
-    angles, rates, heights = _gait_arrays(gait, rates, heights)
+    angles, rates, heights = gait_arrays(gait, rates, heights)
     co = path_coefficients(batch, heights)
     L = co.length(angles)
     dL = co.d_length(angles)
@@ -297,7 +330,7 @@ class PreparedGait:
 
 def prepare_gait(gait, rates=None, heights=None) -> PreparedGait:
     """Precompute cos θ, sin θ and dθ/dt, laid out [S, 3, T] for the peak kernel."""
-    angles, rates, heights = _gait_arrays(gait, rates, heights)
+    angles, rates, heights = gait_arrays(gait, rates, heights)
     q = np.ascontiguousarray(np.moveaxis(angles, -1, 1))
     return PreparedGait(cos=np.cos(q), sin=np.sin(q),
                         rate=np.ascontiguousarray(np.moveaxis(rates, -1, 1)),

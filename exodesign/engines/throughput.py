@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..geometry import MUSCLE_JOINT, Design
+from ..kinematics import gait_arrays
 
 
 @dataclass
@@ -71,20 +72,6 @@ class EngineRun:
                 "muscle_samples": self.muscle_samples, "build_s": self.build_s, "eval_s": self.eval_s,
                 "muscle_samples_per_s": self.rate, "us_per_muscle_sample": 1e6 * self.seconds_per_muscle_sample,
                 "notes": self.notes}
-
-
-def gait_arrays(gait, rates=None, heights=None):
-    """(angles [S,T,3] rad, rates [S,T,3] rad/s, heights [S] m) float64 from a GaitSet-like or arrays."""
-    if rates is None and heights is None and hasattr(gait, "angles"):
-        angles, rates, heights = gait.angles, gait.rates, gait.height_m
-    else:
-        angles = gait
-    angles = np.asarray(angles, np.float64)
-    if angles.ndim != 3 or angles.shape[-1] != 3:
-        raise ValueError(f"angles must be [S, T, 3] rad, got shape {angles.shape}")
-    rates = np.broadcast_to(np.asarray(rates, np.float64), angles.shape)
-    heights = np.broadcast_to(np.asarray(heights, np.float64), angles.shape[:1])
-    return angles, rates, heights
 
 
 def _peaks(L, V):

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from exodesign.geometry import DesignBatch
+from exodesign.presets import paper_design
 from exodesign.kinematics import evaluate, path_coefficients, peaks, prepare_gait
 from exodesign.reference import evaluate_reference
 
@@ -138,3 +139,28 @@ def test_velocity_equals_central_difference_of_the_cycle(population, paper, gait
     assert np.all(np.abs(v - fd) <= 1e-6 * scale)
     big = np.abs(v) >= 0.01 * scale
     assert np.all(np.abs(v - fd)[big] <= 1e-6 * np.abs(v)[big])
+
+
+@pytest.mark.parametrize("what, call, says", [
+    ("degrees", lambda d, A, R, H: evaluate(d, np.degrees(A), np.degrees(R), H), "degrees given?"),
+    ("centimetres", lambda d, A, R, H: evaluate(d, A, R, 100 * H), "centimetres given?"),
+    ("negative height", lambda d, A, R, H: evaluate(d, A, R, -H), "heights"),
+    ("no heights", lambda d, A, R, H: evaluate(d, A, R), "heights: required"),
+    ("no rates", lambda d, A, R, H: peaks(d, A, None, H), "rates: required"),
+    ("NaN angle", lambda d, A, R, H: peaks(d, np.where(np.arange(A.shape[1])[None, :, None] == 3, np.nan, A), R, H),
+     "angles: holds NaN"),
+    ("samples first", lambda d, A, R, H: evaluate(d, np.moveaxis(A, 0, 1), np.moveaxis(R, 0, 1), H), "heights: must be"),
+    ("short rates", lambda d, A, R, H: evaluate(d, A, R[:, :10], H), "rates: must be [S, T, 3]"),
+    ("a GaitSet and arrays", lambda d, A, R, H: evaluate(d, object(), R, H), "angles"),
+])
+def test_gait_arrays_refuse_what_would_give_wrong_numbers(what, call, says):
+    """Raw arrays get the checks the file readers make: no NaN, radians, metres, every argument."""
+    from exodesign.errors import InputError
+
+    rng = np.random.default_rng(0)
+    A = rng.uniform(-0.5, 0.8, (4, 21, 3))
+    R = rng.uniform(-5, 5, (4, 21, 3))
+    H = np.array([1.6, 1.7, 1.8, 1.9])
+    with pytest.raises(InputError) as e:
+        call(paper_design(), A, R, H)
+    assert says in str(e.value), (what, str(e.value))
