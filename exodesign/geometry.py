@@ -59,6 +59,9 @@ MUSCLE_ACTION = (
 )
 SCALINGS = ("height", "fixed")
 TENDON_MODES = ("standing", "fixed")
+#: Largest |along| or |offset| of an attachment [m]: the longest segment of a 2.5 m tall wearer
+#: is ≈ 0.6 m, so a larger value is a unit mistake.
+MAX_ATTACHMENT_COORDINATE_M = 1.0
 
 
 def muscle_segments(i: int) -> tuple[str, str]:
@@ -84,6 +87,20 @@ class Attachment:
     along_scaling: str = "height"
     offset_scaling: str = "height"
 
+    def __post_init__(self):
+        if self.segment not in SEGMENTS:
+            raise DesignError("<design>", "segment", f"unknown segment {self.segment!r} (one of {', '.join(SEGMENTS)})")
+        for name in ("along_scaling", "offset_scaling"):
+            if getattr(self, name) not in SCALINGS:
+                raise DesignError("<design>", name, f"{getattr(self, name)!r} is not one of {', '.join(SCALINGS)}")
+        for name in ("along", "offset"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float, np.floating, np.integer)) and math.isfinite(v)):
+                raise DesignError("<design>", name, f"must be a finite number [m], got {v!r}")
+            if abs(v) > MAX_ATTACHMENT_COORDINATE_M:
+                raise DesignError("<design>", name, f"{v:g} m is more than {MAX_ATTACHMENT_COORDINATE_M:g} m from "
+                                                    "the joint (metres expected: centimetres or millimetres given?)")
+
     def local_parts(self) -> tuple[np.ndarray, np.ndarray]:
         """Local (x, z) split into the part that scales with H/H_ref and the fixed part [m]."""
         if self.segment == "pelvis":
@@ -92,7 +109,7 @@ class Attachment:
             xz = ((self.offset, self.offset_scaling), (-self.along, self.along_scaling))
         elif self.segment == "foot":
             xz = ((self.along, self.along_scaling), (self.offset, self.offset_scaling))
-        else:  # validated on construction through the file schema; guard for direct use
+        else:  # pragma: no cover - refused on construction
             raise DesignError("<design>", "segment", f"unknown segment {self.segment!r}")
         scaled = np.array([v if s == "height" else 0.0 for v, s in xz])
         fixed = np.array([v if s == "fixed" else 0.0 for v, s in xz])
@@ -118,7 +135,8 @@ class Muscle:
     diameter : float [m]
         Nominal inner diameter D0.
     tendon_length : float or None [m]
-        l*; None: from the standing pose at the reference height (l* = L(0) − l0).
+        l* of a fixed-tendon design; None: from the standing pose at the reference height
+        (l* = L(0) − l0·(1 + ε0)).
     via : tuple of Attachment
         Via points in path order (proximal-segment points first), e.g. a patella-like point.
     size : str or None
@@ -138,6 +156,18 @@ class Muscle:
     via: tuple[Attachment, ...] = ()
     size: str | None = None
     standing_length_change: float = 0.0
+
+    def __post_init__(self):
+        where = f"muscles.{self.name}"
+        for name, lo, hi in (("rest_length", 0.0, 2.0), ("diameter", 0.0, 0.2)):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and lo < v < hi):
+                raise DesignError("<design>", f"{where}.{name}", f"must be in ({lo:g}, {hi:g}) m, got {v!r}")
+        if self.tendon_length is not None and not math.isfinite(self.tendon_length):
+            raise DesignError("<design>", f"{where}.tendon_length", f"must be finite [m], got {self.tendon_length!r}")
+        if not (math.isfinite(self.standing_length_change) and abs(self.standing_length_change) < 0.5):
+            raise DesignError("<design>", f"{where}.standing_length_change",
+                              f"must be a fraction in (-0.5, 0.5), got {self.standing_length_change!r}")
 
     @property
     def points(self) -> tuple[Attachment, ...]:
@@ -174,6 +204,25 @@ class Design:
     def __post_init__(self):
         if tuple(m.name for m in self.muscles) != MUSCLE_NAMES:
             raise DesignError("<design>", "muscles", f"need the six muscles {MUSCLE_NAMES} in this order")
+        for i, m in enumerate(self.muscles):
+            prox, dist = muscle_segments(i)
+            if m.origin.segment != prox:
+                raise DesignError("<design>", f"muscles.{m.name}.origin", f"must be on the {prox}, not the {m.origin.segment}")
+            if m.insertion.segment != dist:
+                raise DesignError("<design>", f"muscles.{m.name}.insertion",
+                                  f"must be on the {dist}, not the {m.insertion.segment}")
+            segs = [p.segment for p in m.via]
+            if any(g not in (prox, dist) for g in segs) or segs != sorted(segs, key=lambda g: g != prox):
+                raise DesignError("<design>", f"muscles.{m.name}.via",
+                                  f"via points must lie on the {prox} (first) or the {dist} (after)")
+        if not (math.isfinite(self.pelvic_tilt) and abs(self.pelvic_tilt) <= math.pi / 2):
+            raise DesignError("<design>", "pelvic_tilt", f"{self.pelvic_tilt!r} rad is beyond ±π/2 (radians expected: "
+                                                         "degrees given?)")
+        if not (math.isfinite(self.reference_height) and 0.5 < self.reference_height < 2.5):
+            raise DesignError("<design>", "reference_height", f"{self.reference_height!r} m: metres expected, 0.5–2.5 "
+                                                              "(centimetres given?)")
+        if self.tendon not in TENDON_MODES:
+            raise DesignError("<design>", "tendon", f"{self.tendon!r} is not one of {', '.join(TENDON_MODES)}")
 
     @property
     def rest_lengths(self) -> np.ndarray:
@@ -197,10 +246,9 @@ class Design:
         """Path lengths in the standing pose L(0) [..., 6] m for body height(s) [m]."""
         from .kinematics import path_coefficients  # geometry -> kinematics is a one-way call at run time
 
-        h = np.atleast_1d(self.reference_height if height is None else np.asarray(height, float))
-        co = path_coefficients(DesignBatch.from_designs([replace(self, tendon="standing")]), h)
-        out = co.length(np.zeros(3))[0]
-        return out[0] if np.ndim(height) == 0 else out
+        h = np.asarray(self.reference_height if height is None else height, dtype=np.float64)
+        co = path_coefficients(DesignBatch.from_designs([replace(self, tendon="standing")]), h.reshape(-1))
+        return co.length(np.zeros(3))[0].reshape(h.shape + (6,))
 
     def tendon_lengths(self, height=None) -> np.ndarray:
         """Tendon lengths l* [..., 6] m a wearer of the given height gets under this design."""
@@ -209,7 +257,7 @@ class Design:
             return self._standing_tendons(h)
         ref = self._standing_tendons(self.reference_height)
         fixed = np.array([ref[i] if m.tendon_length is None else m.tendon_length for i, m in enumerate(self.muscles)])
-        return np.broadcast_to(fixed, np.shape(np.atleast_1d(h))[:-1] + (6,) if np.ndim(h) else (6,)).copy()
+        return np.broadcast_to(fixed, np.shape(h) + (6,)).copy()
 
     def _standing_tendons(self, height) -> np.ndarray:
         """The standing rule l* = L(0) − l0·(1 + ε0) [..., 6] m for wearers of ``height`` [m]."""
@@ -266,11 +314,11 @@ class Design:
         try:
             f = DesignFile.model_validate(data)
         except ValidationError as e:
-            loc, msg = field_and_message(e.errors()[0])
-            if loc == "muscles" and msg.split(" ")[0].count(".") == 1:   # "hamstring.origin must …"
-                loc, msg = f"muscles.{msg.split(' ')[0]}", msg.split(" ", 1)[1]
-            raise DesignError(source, loc, msg) from None
-        return f.to_design()
+            raise DesignError(source, *field_and_message(e.errors()[0])) from None
+        try:
+            return f.to_design()
+        except DesignError as e:                 # the checks Design makes on every construction
+            raise DesignError(source, e.field, e.problem) from None
 
     @classmethod
     def from_yaml(cls, path) -> "Design":
@@ -298,11 +346,6 @@ def _atomic_write_text(path: Path, text: str) -> None:
 # ---- file schema (pydantic): validation with field paths ---------------------------------------
 class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
-
-
-#: Largest |along| or |offset| of an attachment in a design file [m]: the longest segment of a
-#: 2.5 m tall wearer is ≈ 0.6 m, so a larger value is a unit mistake.
-MAX_ATTACHMENT_COORDINATE_M = 1.0
 
 
 class AttachmentFile(_Strict):
@@ -354,16 +397,7 @@ class DesignFile(_Strict):
             raise ValueError(f"need exactly the muscles {', '.join(MUSCLE_NAMES)}"
                              + (f"; missing {', '.join(missing)}" if missing else "")
                              + (f"; unknown {', '.join(extra)}" if extra else ""))
-        for name, m in v.items():
-            prox, dist = muscle_segments(MUSCLE_NAMES.index(name))
-            if m.origin.segment != prox:
-                raise ValueError(f"{name}.origin must be on the {prox}")
-            if m.insertion.segment != dist:
-                raise ValueError(f"{name}.insertion must be on the {dist}")
-            segs = [p.segment for p in m.via]
-            if any(s not in (prox, dist) for s in segs) or segs != sorted(segs, key=lambda s: s != prox):
-                raise ValueError(f"{name}.via points must lie on the {prox} (first) or the {dist} (after)")
-        return v
+        return v                # segments and via order: checked by Design itself
 
     @field_validator("pelvic_tilt_rad")
     @classmethod

@@ -123,3 +123,40 @@ def test_fixed_tendons_from_standing_match_the_standing_rule_at_the_reference_he
         for h in (d.reference_height, 1.55):                                       # the batch path too
             got = tendon_lengths(batch, path_coefficients(batch, np.array([h])))[0, 0]
             np.testing.assert_allclose(got, want, rtol=0, atol=1e-15)
+
+
+def _with_muscle(d, i, **kw):
+    m = list(d.muscles)
+    m[i] = replace(m[i], **kw)
+    return tuple(m)
+
+
+@pytest.mark.parametrize("make, field", [
+    (lambda d: Design(_with_muscle(d, 0, insertion=Attachment("shank", 0.05, -0.05)), d.pelvic_tilt),
+     "muscles.gluteus_maximus.insertion"),
+    (lambda d: Design(_with_muscle(d, 2, origin=Attachment("pelvis", 0.02, -0.04)), d.pelvic_tilt),
+     "muscles.hamstring.origin"),
+    (lambda d: Design(_with_muscle(d, 3, via=(Attachment("shank", 0.07, 0.05), Attachment("thigh", 0.4, 0.05))),
+                      d.pelvic_tilt), "muscles.quadriceps.via"),
+    (lambda d: Attachment("pelvis", 0.02, -0.08, along_scaling="Height"), "along_scaling"),
+    (lambda d: Attachment("pelvis", 2.0, -8.0), "along"),
+    (lambda d: Attachment("pelvis", float("nan"), -0.08), "along"),
+    (lambda d: replace(d, tendon="Fixed"), "tendon"),
+    (lambda d: replace(d, pelvic_tilt=12.0), "pelvic_tilt"),
+    (lambda d: replace(d, reference_height=169.45), "reference_height"),
+    (lambda d: Design(_with_muscle(d, 1, rest_length=0.0), d.pelvic_tilt), "muscles.iliopsoas.rest_length"),
+    (lambda d: Design(_with_muscle(d, 1, rest_length=-0.3), d.pelvic_tilt), "muscles.iliopsoas.rest_length"),
+])
+def test_a_design_built_in_python_gets_the_checks_of_a_design_file(paper, make, field):
+    """Mistakes that would give wrong lengths silently are refused on construction, naming the field."""
+    with pytest.raises(DesignError) as e:
+        make(paper)
+    assert f": {field}:" in str(e.value), str(e.value)
+
+
+@pytest.mark.parametrize("tendon", ["standing", "fixed"])
+def test_tendon_and_standing_lengths_keep_the_shape_of_the_heights(paper, tendon):
+    d = replace(paper, tendon=tendon)
+    for h, shape in ((None, (6,)), (1.7, (6,)), ([1.6, 1.8], (2, 6)), (np.array([[1.6, 1.7, 1.8]]), (1, 3, 6))):
+        assert d.tendon_lengths(h).shape == shape and d.standing_path_lengths(h).shape == shape
+    np.testing.assert_array_equal(d.tendon_lengths([1.6, 1.8])[1], d.tendon_lengths(1.8))
