@@ -84,6 +84,8 @@ def write_evaluation(result, out, *, formats=("parquet", "csv"), make_figures: b
             "## kinematics table (one row per subject × gait × sample × muscle)\n\n" + COLUMN_DOC +
             "\n`summary` has one row per subject × gait × muscle: peaks over the cycle "
             "(max contraction and stretch as fractions of rest length, velocities in m/s) and, where the "
-            "muscle has a catalogue size, its limits and `within_limits`.\n"
+            "muscle has a catalogue size, its limits and `within_limits` (contraction and stretch within "
+            "their limits and the tendon not negative: a negative tendon means the design does not fit "
+            "that wearer).\n"
         )
     return out

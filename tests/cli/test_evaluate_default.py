@@ -145,7 +145,8 @@ def test_summary_limits_and_subject_data(default_run, population):
     assert (s.contraction_limit == size.max_contraction).all()
     assert (s.stretch_limit == size.max_stretch).all()
     np.testing.assert_array_equal(
-        s.within_limits, (s.max_contraction <= s.contraction_limit) & (s.max_stretch <= s.stretch_limit))
+        s.within_limits,
+        (s.max_contraction <= s.contraction_limit) & (s.max_stretch <= s.stretch_limit) & (s.tendon_length_m >= 0))
     for g, ids in EXPECTED.items():
         gs = population.gait(g).select(subject_ids=ids)
         sub = s[s.gait == g].drop_duplicates("subject_id")

@@ -1,0 +1,16 @@
+"""The evaluation summary's ``within_limits``: both McKibben limits kept and the wearer fits."""
+from __future__ import annotations
+
+from exodesign.evaluation import evaluate_design
+from exodesign.gait import load_population
+from exodesign.presets import paper_design
+
+
+def test_a_negative_tendon_is_not_within_limits():
+    """The paper preset on the shipped children: some get a negative tendon (the muscle longer than
+    the whole path standing) — those rows are not within limits, whatever the strains say."""
+    s = evaluate_design(paper_design(), {"walking": load_population("all").gait("walking")}).summary()
+    negative = s.tendon_length_m < 0
+    assert negative.any() and not s.within_limits[negative].any()
+    ok = (s.max_contraction <= s.contraction_limit + 1e-9) & (s.max_stretch <= s.stretch_limit + 1e-9)
+    assert (s.within_limits == (ok & ~negative)).all()
