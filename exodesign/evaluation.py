@@ -57,6 +57,13 @@ class EvaluationResult:
         return population_table(self.summary())
 
 
-def evaluate_design(design: Design, gaitsets: dict) -> EvaluationResult:
-    """Kinematics of ``design`` on each GaitSet in ``gaitsets`` (name → GaitSet)."""
+def evaluate_design(design: Design, gaitsets) -> EvaluationResult:
+    """Kinematics of ``design`` on each gait: ``gaitsets`` a dict name → GaitSet, a Population or
+    one GaitSet (named by its gait)."""
+    if hasattr(gaitsets, "gaits") and hasattr(gaitsets, "gait"):          # a Population
+        gaitsets = {g: gaitsets.gait(g) for g in gaitsets.gaits}
+    elif hasattr(gaitsets, "angles") and hasattr(gaitsets, "gait"):       # one GaitSet
+        gaitsets = {gaitsets.gait: gaitsets}
+    if not isinstance(gaitsets, dict) or not gaitsets:
+        raise TypeError("gaitsets must be a Population, a GaitSet or a non-empty dict name -> GaitSet")
     return EvaluationResult(design, {g: GaitResult(g, gs, evaluate(design, gs)) for g, gs in gaitsets.items()})

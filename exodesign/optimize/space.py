@@ -166,6 +166,10 @@ class DesignSpaceMap:
     def to_batch(self, X, sizes=None) -> DesignBatch:
         """DesignBatch of B designs from coordinates X [B, n_var] m (rest/tendon from the base)."""
         X = np.atleast_2d(np.asarray(X, dtype=np.float64))
+        if X.ndim != 2 or X.shape[1] != self.n_variables:
+            raise ValueError(f"X must be [B, {self.n_variables}] m (one column per variable), got shape {X.shape}")
+        if not np.all(np.isfinite(X)):
+            raise ValueError("X holds NaN or infinite coordinates")
         B = X.shape[0]
         bb = self._base_batch
         arrays = {n: np.repeat(getattr(bb, n), B, axis=0) for n in
@@ -193,6 +197,8 @@ class DesignSpaceMap:
         from ..actuators import get_size
 
         x = np.asarray(x, dtype=np.float64)
+        if x.shape != (self.n_variables,):
+            raise ValueError(f"x must be [{self.n_variables}] m (one value per variable), got shape {x.shape}")
         muscles = list(self.base.muscles)
         values = {}
         for v, xv in zip(self.variables, x):

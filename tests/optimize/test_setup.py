@@ -74,6 +74,18 @@ def test_problem_names_its_constraints():
     assert len(p.constraint_names) == 13
 
 
+def test_problem_refuses_misshapen_or_non_finite_design_vectors():
+    p = build_problem(_study())
+    x0 = p.space.base_vector()
+    n = p.space.n_variables
+    for bad, says in ((x0[None, :n - 1], f"[B, {n}]"), (np.where(np.arange(n) == 0, np.nan, x0)[None], "NaN")):
+        with pytest.raises(ValueError, match=says.replace("[", r"\[")):
+            p.evaluate(bad)
+    with pytest.raises(ValueError, match=f"x must be \\[{n}\\]"):
+        p.space.to_design(x0[:5])
+    assert p.evaluate(x0[None]).F.shape == (1, len(p.objective_names))
+
+
 def test_own_gait_files_join_the_population(tmp_path):
     import shutil
 

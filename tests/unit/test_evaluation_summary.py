@@ -14,3 +14,15 @@ def test_a_negative_tendon_is_not_within_limits():
     assert negative.any() and not s.within_limits[negative].any()
     ok = (s.max_contraction <= s.contraction_limit + 1e-9) & (s.max_stretch <= s.stretch_limit + 1e-9)
     assert (s.within_limits == (ok & ~negative)).all()
+
+
+def test_evaluate_design_takes_a_population_a_gaitset_or_a_dict():
+    pop = load_population("default")
+    d = paper_design()
+    whole = evaluate_design(d, pop)
+    assert list(whole.gaits) == ["walking", "running"]
+    one = evaluate_design(d, pop.gait("running"))
+    assert list(one.gaits) == ["running"]
+    assert (one.gaits["running"].kinematics.velocity == whole.gaits["running"].kinematics.velocity).all()
+    same = evaluate_design(d, {"running": pop.gait("running")})
+    assert (same.gaits["running"].kinematics.path_length == one.gaits["running"].kinematics.path_length).all()
