@@ -323,6 +323,16 @@ class Population:
         gait name(s). Gaits left without subjects are dropped."""
         out = {}
         want_gaits = (gaits,) if isinstance(gaits, str) else gaits
+        if want_gaits is not None and set(want_gaits) - set(self._sets):
+            raise KeyError(f"unknown gait {sorted(set(want_gaits) - set(self._sets))[0]!r}; "
+                           f"this population has {', '.join(self._sets)}")
+        if dataset is not None:
+            have = set().union(*[set(gs.subjects["dataset"]) for gs in self._sets.values()])
+            unknown = sorted(set([dataset] if isinstance(dataset, str) else dataset) - have)
+            if unknown:
+                raise KeyError(f"unknown dataset {unknown[0]!r}; this population has {', '.join(sorted(have))}")
+        if height_range_m is not None and not (0.5 <= min(height_range_m) and max(height_range_m) <= 2.5):
+            raise ValueError(f"height_range_m {tuple(height_range_m)} is not in metres (0.5–2.5; centimetres given?)")
         for g, gs in self._sets.items():
             if want_gaits is not None and g not in want_gaits:
                 continue

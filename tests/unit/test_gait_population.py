@@ -219,3 +219,15 @@ def test_load_gait_files_csv_round_trip(tmp_path):
     assert gs2.duration_source[0] == "alexander1984"
     assert gs2.duration_s[0] == pytest.approx(
         2.3 * 0.53 * 1.81 * (1.3 ** 2 / (9.81 * 0.53 * 1.81)) ** 0.3 / 1.3)
+
+
+@pytest.mark.parametrize("kw, error, says", [
+    ({"dataset": "WBDS"}, KeyError, "unknown dataset 'WBDS'"),
+    ({"gaits": "walk"}, KeyError, "unknown gait 'walk'"),
+    ({"height_range_m": (160, 180)}, ValueError, "centimetres given?"),
+])
+def test_population_select_names_a_typo(kw, error, says):
+    from exodesign.gait import load_population
+
+    with pytest.raises(error, match=says):
+        load_population("default").select(**kw)
