@@ -90,6 +90,8 @@ def joint_angles(design, height: float, lengths, configuration=(1, 3, 5), *, kin
     configuration = tuple(int(c) for c in configuration)
     if configuration not in CONFIGURATIONS:
         raise ValueError(f"configuration must be one of {CONFIGURATIONS}, got {configuration}")
+    if not (np.isfinite(height) and 0.5 < float(height) < 2.5):
+        raise ValueError(f"height {height!r}: metres expected, 0.5–2.5 (centimetres given?)")
     idx = np.array(configuration) - 1
     ranges = {**JOINT_RANGES_DEG, **(ranges_deg or {})}
     batch = as_batch(design)

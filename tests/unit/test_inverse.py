@@ -62,3 +62,10 @@ def test_unreachable_length_gives_nan(paper):
 def test_bad_configuration_is_refused(paper):
     with pytest.raises(ValueError):
         joint_angles(paper, 1.7, np.zeros((1, 3)), (1, 2, 5))
+
+
+def test_height_in_centimetres_is_refused():
+    from exodesign.presets import paper_design
+
+    with pytest.raises(ValueError, match="centimetres given"):
+        joint_angles(paper_design(), 175.0, np.full((1, 3), 0.3))
