@@ -1,7 +1,8 @@
 """``exodesign export``: one design of a run (or a design file) as yaml, osim, mjcf or mot.
 
-:func:`export` does the work and returns every file written. Bad input raises :class:`~exodesign.errors.InputError` (one line naming
-the file and the field) before anything is written; each file is written to a temporary file in
+:func:`export` does the work and returns every file written. Bad input raises
+:class:`~exodesign.errors.InputError` (one line naming the file and the field) before anything
+is written; each file is written to a temporary file in
 its folder and moved into place with ``os.replace`` (all files of one export are staged first,
 then moved), so an export appears whole or not at all.
 """
