@@ -18,7 +18,7 @@ import click
 
 from . import __version__
 from .errors import ExodesignError, InputError
-from .paths import file_in_the_way, require_folder_path
+from .paths import require_file_path, require_folder_path
 
 EXIT_OK, EXIT_INTERNAL, EXIT_INVALID, EXIT_INFEASIBLE, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 #: Shipped populations (``exodesign.gait.population.POPULATIONS``; kept literal so that
@@ -213,9 +213,10 @@ def preset(name, out):
         d = get_preset(name)
     except KeyError as e:
         _fail(str(e.args[0]))
-    in_the_way = file_in_the_way(out.parent)
-    if in_the_way is not None:
-        _fail(f"{out}: --out: {in_the_way} is a file, not a folder")
+    try:
+        require_file_path(out)
+    except InputError as e:
+        _fail(str(e))
     try:
         d.to_yaml(out)
     except OSError as e:

@@ -14,8 +14,18 @@ def file_in_the_way(path) -> Path | None:
     return None
 
 
-def require_folder_path(path, field: str = "--out") -> None:
-    """Raise InputError if a folder cannot be made at ``path`` because a file is in the way."""
+def require_folder_path(path, field: str = "--out", shown=None) -> None:
+    """Raise InputError (naming ``shown``, default ``path``) if a folder cannot be made at
+    ``path`` because a file is in the way."""
     p = file_in_the_way(path)
     if p is not None:
-        raise InputError(str(path), field, "is a file, not a folder" if p == Path(path) else f"{p} is a file, not a folder")
+        raise InputError(str(path if shown is None else shown), field,
+                         "exists and is not a folder" if p == Path(path) else f"{p} is a file, not a folder")
+
+
+def require_file_path(path, field: str = "--out") -> None:
+    """Raise InputError if a file cannot be written at ``path`` because a file is where its
+    folder should be."""
+    p = file_in_the_way(Path(path).parent)
+    if p is not None:
+        raise InputError(str(path), field, f"{p} is a file, not a folder")

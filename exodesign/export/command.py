@@ -13,7 +13,7 @@ import tempfile
 from pathlib import Path
 
 from ..errors import InputError
-from ..paths import file_in_the_way
+from ..paths import require_file_path
 from .formats import (KNEE_CONVENTIONS, build_export_osim, design_yaml_text, export_height,
                       export_mjcf_text, mot_table, muscle_table, pressure_limits, provenance)
 from .source import load_run_study, resolve_design, source_gaitsets
@@ -45,9 +45,7 @@ def _check_format(fmt, out: Path) -> str:
 def _check_out(out: Path) -> None:
     if out.exists() and out.is_dir():
         raise InputError(str(out), "--out", "is a folder; give a file name")
-    in_the_way = file_in_the_way(out.parent)
-    if in_the_way is not None:
-        raise InputError(str(out), "--out", f"{in_the_way} is a file, not a folder")
+    require_file_path(out)
     for p in (out.parent, *out.parent.parents):
         if p.exists():
             if not os.access(p, os.W_OK | os.X_OK):

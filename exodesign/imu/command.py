@@ -7,7 +7,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..errors import InputError
-from ..paths import file_in_the_way
+from ..paths import require_file_path
 from .mapping import read_mapping
 from .output import write_result
 from .pipeline import process_imu
@@ -43,9 +43,7 @@ def run_imu(files, mapping, out, plot: bool = False, n_steps: int | None = 30, s
         raise InputError(str(out), "--out", "the gait file must end in .csv")
     if out.exists() and out.is_dir():
         raise InputError(str(out), "--out", "is a folder; give a file name such as gait.csv")
-    in_the_way = file_in_the_way(out.parent)
-    if in_the_way is not None:
-        raise InputError(str(out), "--out", f"{in_the_way} is a file, not a folder")
+    require_file_path(out)
     if out.exists() and not overwrite:
         raise InputError(str(out), "--out", "exists (use --overwrite to replace it)")
     if n_samples < 20:

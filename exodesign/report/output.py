@@ -11,7 +11,7 @@ from importlib import metadata
 from pathlib import Path
 
 from ..errors import InputError
-from ..paths import file_in_the_way
+from ..paths import require_folder_path
 
 
 def check_out_folder(out, overwrite: bool = False) -> Path:
@@ -23,9 +23,7 @@ def check_out_folder(out, overwrite: bool = False) -> Path:
     shown = str(out)
     # absolute and normalised (".", "..", "a/../b"), without following symlinks
     out = Path(os.path.abspath(out))
-    p = file_in_the_way(out)
-    if p is not None:
-        raise InputError(shown, "--out", "exists and is not a folder" if p == out else f"{p} is a file, not a folder")
+    require_folder_path(out, shown=shown)
     if out.exists() and any(out.iterdir()) and not overwrite:
         raise InputError(shown, "--out", "folder exists and is not empty (use --overwrite)")
     cwd = Path(os.path.abspath(os.getcwd()))
