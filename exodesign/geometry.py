@@ -64,6 +64,21 @@ TENDON_MODES = ("standing", "fixed")
 MAX_ATTACHMENT_COORDINATE_M = 1.0
 
 
+def _coordinate_problem(v: float) -> str | None:
+    """Why an attachment coordinate ``v`` [m] is not plausible, or None."""
+    if abs(v) > MAX_ATTACHMENT_COORDINATE_M:
+        return (f"{v:g} m is more than {MAX_ATTACHMENT_COORDINATE_M:g} m from the joint (metres expected: "
+                "centimetres or millimetres given?)")
+    return None
+
+
+def _tilt_problem(v: float) -> str | None:
+    """Why a pelvic tilt ``v`` [rad] is not plausible, or None."""
+    if not (math.isfinite(v) and abs(v) <= math.pi / 2):
+        return f"{v!r} rad is beyond ±π/2 (radians expected: degrees given?)"
+    return None
+
+
 def muscle_segments(i: int) -> tuple[str, str]:
     """(proximal, distal) segment names of muscle ``i`` (0-based)."""
     return JOINT_SEGMENTS[JOINTS[MUSCLE_JOINT[i]]]
@@ -97,9 +112,8 @@ class Attachment:
             v = getattr(self, name)
             if not (isinstance(v, (int, float, np.floating, np.integer)) and math.isfinite(v)):
                 raise DesignError("<design>", name, f"must be a finite number [m], got {v!r}")
-            if abs(v) > MAX_ATTACHMENT_COORDINATE_M:
-                raise DesignError("<design>", name, f"{v:g} m is more than {MAX_ATTACHMENT_COORDINATE_M:g} m from "
-                                                    "the joint (metres expected: centimetres or millimetres given?)")
+            if (problem := _coordinate_problem(v)) is not None:
+                raise DesignError("<design>", name, problem)
 
     def local_parts(self) -> tuple[np.ndarray, np.ndarray]:
         """Local (x, z) split into the part that scales with H/H_ref and the fixed part [m]."""
@@ -215,9 +229,8 @@ class Design:
             if any(g not in (prox, dist) for g in segs) or segs != sorted(segs, key=lambda g: g != prox):
                 raise DesignError("<design>", f"muscles.{m.name}.via",
                                   f"via points must lie on the {prox} (first) or the {dist} (after)")
-        if not (math.isfinite(self.pelvic_tilt) and abs(self.pelvic_tilt) <= math.pi / 2):
-            raise DesignError("<design>", "pelvic_tilt", f"{self.pelvic_tilt!r} rad is beyond ±π/2 (radians expected: "
-                                                         "degrees given?)")
+        if (problem := _tilt_problem(self.pelvic_tilt)) is not None:
+            raise DesignError("<design>", "pelvic_tilt", problem)
         if not (math.isfinite(self.reference_height) and 0.5 < self.reference_height < 2.5):
             raise DesignError("<design>", "reference_height", f"{self.reference_height!r} m: metres expected, 0.5–2.5 "
                                                               "(centimetres given?)")
@@ -358,9 +371,8 @@ class AttachmentFile(_Strict):
     @field_validator("along_m", "offset_m")
     @classmethod
     def _within_a_metre(cls, v):
-        if not -MAX_ATTACHMENT_COORDINATE_M <= v <= MAX_ATTACHMENT_COORDINATE_M:
-            raise ValueError(f"{v:g} m is more than {MAX_ATTACHMENT_COORDINATE_M:g} m from the joint "
-                             "(coordinates are in metres: centimetres or millimetres given?)")
+        if (problem := _coordinate_problem(v)) is not None:
+            raise ValueError(problem)
         return v
 
     def to_attachment(self) -> Attachment:
@@ -402,8 +414,8 @@ class DesignFile(_Strict):
     @field_validator("pelvic_tilt_rad")
     @classmethod
     def _radians(cls, v):
-        if v is not None and not -math.pi / 2 <= v <= math.pi / 2:
-            raise ValueError(f"{v:g} rad is beyond ±π/2 (radians: degrees given? use pelvic_tilt_deg)")
+        if v is not None and (problem := _tilt_problem(v)) is not None:
+            raise ValueError(problem + "; use pelvic_tilt_deg for degrees")
         return v
 
     @model_validator(mode="after")
