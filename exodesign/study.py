@@ -17,6 +17,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from .errors import InputError, field_and_message
+from .gait.population import CYCLE_DURATION_S_RANGE, MASS_KG_RANGE, SPEED_MPS_RANGE
 from .geometry import MUSCLE_NAMES
 
 StudyError = InputError
@@ -51,13 +52,13 @@ class GaitFile(_Strict):
     paths: list[str] = Field(min_length=1, description="files of one subject (relative to the study file)")
     gait: Literal["walking", "running"]
     height_m: float = Field(gt=0.5, lt=2.5)
-    mass_kg: float | None = Field(default=None, gt=5, lt=300)
+    mass_kg: float | None = Field(default=None, gt=MASS_KG_RANGE[0], lt=MASS_KG_RANGE[1])
     subject_id: str | None = None
     knee_sign: Literal["flexion_positive", "flexion_negative"] | None = None
     model: Literal["gait2392", "gait2354", "hamner", "rajagopal"] | None = None
-    duration_s: float | None = Field(default=None, gt=0.2, lt=5.0,
+    duration_s: float | None = Field(default=None, gt=CYCLE_DURATION_S_RANGE[0], lt=CYCLE_DURATION_S_RANGE[1],
                                      description="cycle duration [s] of phase-normalised files")
-    speed_mps: float | None = Field(default=None, gt=0, lt=15)
+    speed_mps: float | None = Field(default=None, gt=SPEED_MPS_RANGE[0], lt=SPEED_MPS_RANGE[1])
     grf: str | None = Field(default=None, description="OpenSim .mot of ground reaction forces (relative to the "
                                                       "study file): time-based files are cut at its heel strikes")
     events_s: list[float] | None = Field(default=None, min_length=2,
@@ -82,7 +83,7 @@ class PopulationSpec(_Strict):
 
 
 class GaitSpec(_Strict):
-    duration_s: float | None = Field(default=None, gt=0.2, lt=5.0,
+    duration_s: float | None = Field(default=None, gt=CYCLE_DURATION_S_RANGE[0], lt=CYCLE_DURATION_S_RANGE[1],
                                      description="override every cycle's duration [s]; null: from the data")
 
 

@@ -416,6 +416,11 @@ def load_population(name: str = "default", n_samples: int = 101) -> Population:
 #: Plausible duration of one stride [s] per gait, for a record taken whole as one cycle (no GRF,
 #: no events): outside it the record is several strides or part of one.
 STRIDE_DURATION_S = {"walking": (0.6, 2.5), "running": (0.4, 1.5)}
+#: Plausible (exclusive) ranges of a subject's body mass [kg], a given cycle duration [s] and a
+#: walking/running speed [m/s]; study files use the same bounds.
+MASS_KG_RANGE = (5.0, 300.0)
+CYCLE_DURATION_S_RANGE = (0.2, 5.0)
+SPEED_MPS_RANGE = (0.0, 15.0)
 
 
 def load_gait_files(paths, *, gait: str, height_m: float, subject_id: str | None = None,
@@ -453,12 +458,12 @@ def load_gait_files(paths, *, gait: str, height_m: float, subject_id: str | None
         raise GaitDataError(str(paths[0]), "height_m", f"implausible body height {height_m} m "
                                                        "(expected metres, 0.5-2.5)")
     mass_kg = float(mass_kg)
-    if not np.isnan(mass_kg) and not (5.0 < mass_kg < 300.0):
-        raise GaitDataError(str(paths[0]), "mass_kg", f"implausible body mass {mass_kg:g} kg (expected kilograms, 5-300)")
-    if duration_s is not None and not (0.2 < float(duration_s) < 5.0):
-        raise GaitDataError(str(paths[0]), "duration_s", f"implausible cycle duration {duration_s:g} s (0.2-5)")
-    if speed_mps is not None and not (0.0 < float(speed_mps) < 15.0):
-        raise GaitDataError(str(paths[0]), "speed_mps", f"implausible speed {speed_mps:g} m/s (0-15)")
+    for name, value, (lo, hi), what in (("mass_kg", None if np.isnan(mass_kg) else mass_kg, MASS_KG_RANGE, "kg"),
+                                        ("duration_s", duration_s, CYCLE_DURATION_S_RANGE, "s"),
+                                        ("speed_mps", speed_mps, SPEED_MPS_RANGE, "m/s")):
+        if value is not None and not (lo < float(value) < hi):
+            raise GaitDataError(str(paths[0]), name, f"implausible {name} {float(value):g} {what} "
+                                                     f"(expected {lo:g}-{hi:g} {what})")
     sid = subject_id or f"user-{paths[0].stem}"
     h_leg = float(leg_length_m) if leg_length_m is not None else float(
         leg_length_from_height(height_m))
