@@ -1,6 +1,7 @@
 """From a study to its population: filters, resampling over a height distribution, durations."""
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -79,9 +80,9 @@ def test_problem_refuses_misshapen_or_non_finite_design_vectors():
     x0 = p.space.base_vector()
     n = p.space.n_variables
     for bad, says in ((x0[None, :n - 1], f"[B, {n}]"), (np.where(np.arange(n) == 0, np.nan, x0)[None], "NaN")):
-        with pytest.raises(ValueError, match=says.replace("[", r"\[")):
+        with pytest.raises(ValueError, match=re.escape(says)):
             p.evaluate(bad)
-    with pytest.raises(ValueError, match=f"x must be \\[{n}\\]"):
+    with pytest.raises(ValueError, match=re.escape(f"x must be [{n}]")):
         p.space.to_design(x0[:5])
     assert p.evaluate(x0[None]).F.shape == (1, len(p.objective_names))
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 from exodesign.evaluation import evaluate_design
 from exodesign.gait import load_population
 from exodesign.presets import paper_design
+from exodesign.report.tables import LIMIT_TOLERANCE
 
 
 def test_a_negative_tendon_is_not_within_limits():
@@ -12,7 +13,8 @@ def test_a_negative_tendon_is_not_within_limits():
     s = evaluate_design(paper_design(), {"walking": load_population("all").gait("walking")}).summary()
     negative = s.tendon_length_m < 0
     assert negative.any() and not s.within_limits[negative].any()
-    ok = (s.max_contraction <= s.contraction_limit + 1e-9) & (s.max_stretch <= s.stretch_limit + 1e-9)
+    ok = ((s.max_contraction <= s.contraction_limit + LIMIT_TOLERANCE)
+          & (s.max_stretch <= s.stretch_limit + LIMIT_TOLERANCE))
     assert (s.within_limits == (ok & ~negative)).all()
 
 

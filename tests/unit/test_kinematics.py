@@ -151,7 +151,7 @@ def test_velocity_equals_central_difference_of_the_cycle(population, paper, gait
      "angles: holds NaN"),
     ("samples first", lambda d, A, R, H: evaluate(d, np.moveaxis(A, 0, 1), np.moveaxis(R, 0, 1), H), "heights: must be"),
     ("short rates", lambda d, A, R, H: evaluate(d, A, R[:, :10], H), "rates: must be [S, T, 3]"),
-    ("a GaitSet and arrays", lambda d, A, R, H: evaluate(d, object(), R, H), "angles"),
+    ("not an array", lambda d, A, R, H: evaluate(d, object(), R, H), "angles: expected an array"),
 ])
 def test_gait_arrays_refuse_what_would_give_wrong_numbers(what, call, says):
     """Raw arrays get the checks the file readers make: no NaN, radians, metres, every argument."""
