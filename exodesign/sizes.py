@@ -171,7 +171,7 @@ def problem_on(problem, groups):
         if not sets:
             raise ValueError(f"no {g} subject in these heights")
         gaits[g] = concat_gaitsets(sets)
-    return Problem(problem.study, problem.space, gaits)
+    return Problem(problem.study, problem.space, gaits, fit_draws=False)
 
 
 def with_tendon_rule(problem, tendon: str | None = None, tendon_range_m=None):
@@ -192,7 +192,8 @@ def with_tendon_rule(problem, tendon: str | None = None, tendon_range_m=None):
             raise ValueError("tendon range needs 0 <= low < high <= 2 (metres)")
         upd["tendon_length_m"] = (lo, hi)
     study = problem.study.model_copy(update={"design_space": ds.model_copy(update=upd)})
-    return Problem(study, problem.space, {g: gd.gaitset for g, gd in problem.gaits.items()})
+    return Problem(study, problem.space, {g: gd.gaitset for g, gd in problem.gaits.items()},
+                   holdout=problem.holdout, fit_draws=problem.fit_draws is not None)
 
 
 # ---- covering -----------------------------------------------------------------------------------
@@ -356,7 +357,7 @@ def sizing_bounds(problem, x, size_index=None) -> dict:
     Lmax = np.concatenate([p.path_length_max for p in pk], axis=1)[0]      # [S, 6]
     Lmin = np.concatenate([p.path_length_min for p in pk], axis=1)[0]
     L0 = np.concatenate([p.path_length_standing for p in pk], axis=1)[0]
-    lim = SizingLimits.make(par["max_contraction"], par["max_stretch"], ds.rest_length_m[0], ds.rest_length_m[1],
+    lim = SizingLimits.make(*problem.sizing_limits(par), ds.rest_length_m[0], ds.rest_length_m[1],
                             ds.tendon_length_m[0], ds.tendon_length_m[1])
     k, s = lim.max_contraction[0], lim.max_stretch[0]
     t_min, t_max = lim.tendon_min[0], lim.tendon_max[0]
@@ -779,7 +780,7 @@ def check_fixed_design(problem, design, heights_m, *, mode: str = "rescale", mas
         groups = height_groups({g: gd.gaitset for g, gd in problem.gaits.items()}, heights_m, mode, mass)
     sizes = [m.size or problem.space.fixed_sizes[i] for i, m in enumerate(design.muscles)]
     par = problem.size_parameters(np.array([sizes], dtype=object))
-    klim, slim = par["max_contraction"][0], par["max_stretch"][0]
+    klim, slim = (v[0] for v in problem.sizing_limits(par))       # the limits with the study's margins
     t_lo, t_hi = problem.study.design_space.tendon_length_m
     batch = DesignBatch.from_designs([design])
     l0 = design.rest_lengths
@@ -814,7 +815,7 @@ def check_fixed_design(problem, design, heights_m, *, mode: str = "rescale", mas
                                   window, pressure=par["max_pressure"][:, m], diameter=par["diameter"][:, m],
                                   braid_angle=par["braid_angle"][:, m], k=par["k"][:, m])
             mass_kg = np.asarray(grp[req.gait].mass_kg, float)
-            need = np.full(len(mass_kg), req.torque_nm) if req.torque_nm is not None else req.torque_nm_per_kg * mass_kg
+            need = problem.required_torque(req, mass_kg)
             ratio[k, q] = float((cap[0] / need).min())
         G[k] = np.concatenate([kap[k] - klim, st[k] - slim, t_lo - tmin[k], tmax[k] - t_hi,
                                problem.min_moment_arm - marm[k], 1.0 - ratio[k]])

@@ -167,13 +167,66 @@ class Limits(_Strict):
                                     description="every muscle keeps at least this moment arm in its own sense")
 
 
+class Margins(_Strict):
+    """Safety margins a build needs beyond the McKibben limits and the assistance asked for.
+
+    The sizing LP sizes every muscle to ``limit − margin`` (contraction and stretch, in percentage
+    points of rest length), and every torque requirement is multiplied by ``torque_safety_factor``.
+    Defaults (``docs/optimize.md``): 2 points of contraction (a 20 mm muscle sized to 23 % of its
+    25 % stroke) and 1 point of stretch (3 % of 4 %) absorb about ±5 mm of cuff slip on a 0.3 m
+    muscle; 1.25 on torque covers the scatter of the fitted force law (Martens & Boblan report fit
+    errors up to 4.4 %) and the pressure drop of a real valve and hose.
+    """
+
+    contraction_points: float = Field(default=2.0, ge=0, lt=50,
+                                      description="contraction margin [percentage points of rest length]")
+    stretch_points: float = Field(default=1.0, ge=0, lt=20,
+                                  description="stretch margin [percentage points of rest length]")
+    torque_safety_factor: float = Field(default=1.25, ge=1.0, le=10.0,
+                                        description="every torque requirement is multiplied by this [-]")
+
+
+class Robustness(_Strict):
+    """Fit tolerance: every design is evaluated on the same scrambled Sobol draws of fitting errors.
+
+    Each draw displaces attachment points (``along``/``offset``, uniform within ±attachment_mm,
+    each point on its own or every point of a segment together), tilts the pelvis (uniform within
+    ±pelvic_tilt_deg) and scales thigh and shank lengths around the height model (normal, SD
+    ``segment_scale_sd``; default from the 42 WBDS adults' measured leg lengths,
+    ``docs/optimize.md``). Constraint ``robust.fit``: every wearer keeps every McKibben limit (no
+    margin) in at least ``share`` of the draws (``share: 1`` — the worst draw).
+    """
+
+    draws: int = Field(default=64, ge=1, le=4096, description="number of Sobol draws (a power of 2 is balanced)")
+    attachment_mm: float = Field(default=10.0, ge=0, le=50, description="attachment error, uniform ±this [mm]")
+    attachment_mode: Literal["per_point", "per_cuff"] = Field(
+        default="per_point", description="per_point: each point moves on its own; per_cuff: every point of a "
+                                         "segment moves together")
+    pelvic_tilt_deg: float = Field(default=3.0, ge=0, le=30, description="pelvic tilt error, uniform ±this [deg]")
+    segment_scale_sd: float = Field(default=0.03, ge=0, le=0.2,
+                                    description="SD of thigh and shank length around the height model [fraction]")
+    tendon: Literal["refit", "keep"] = Field(
+        default="refit", description="refit: standing-set tendons are set again on the displaced fit (as at "
+                                     "each donning); keep: tendons stay as set on the nominal geometry")
+    share: float = Field(default=0.95, gt=0, le=1, description="share of draws each wearer must fit in [-]")
+    seed: int | None = Field(default=None, description="seed of the draws; null: optimizer.seed")
+
+
+class Holdout(_Strict):
+    """Wearers the search never sees: a seeded share of the population, stratified by dataset and
+    height, on which every Pareto design is checked afterwards."""
+
+    share: float = Field(default=0.2, ge=0, lt=1, description="share of each dataset's wearers held out [-]")
+    seed: int | None = Field(default=None, description="seed of the split; null: optimizer.seed")
+
+
 class TorqueRequirement(_Strict):
     action: Literal["hip_extension", "hip_flexion", "knee_flexion", "knee_extension",
                     "ankle_plantar_flexion", "ankle_dorsiflexion"]
     gait: Literal["walking", "running"]
     phase_percent: tuple[float, float] = (0.0, 100.0)
-    torque_nm: float | None = Field(default=None, ge=0)
-    torque_nm_per_kg: float | None = Field(default=None, ge=0)
+    torque_nm: float | None = Field(default=None, ge=0, allow_inf_nan=False)
+    torque_nm_per_kg: float | None = Field(default=None, ge=0, allow_inf_nan=False)
 
     @model_validator(mode="after")
     def _one(self):
@@ -213,6 +266,9 @@ class Study(_Strict):
         default_factory=lambda: {"walking": GaitSpec(), "running": GaitSpec()}, min_length=1)
     design_space: DesignSpace
     limits: Limits = Limits()
+    margins: Margins = Margins()
+    robustness: Robustness | None = Field(default=None, description="fit tolerance draws; null: none")
+    holdout: Holdout | None = Field(default=None, description="held-out wearers; null: none")
     requirements: list[TorqueRequirement] = []
     objectives: list[Literal["walking_velocity", "running_velocity", "volume", "torque_margin"]] = Field(
         default=["walking_velocity", "running_velocity"], min_length=1)

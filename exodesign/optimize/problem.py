@@ -15,7 +15,13 @@ Objectives: ``<gait>_velocity`` — the largest |dl/dt| of any muscle of any sub
 negative, min over requirements and subjects of capacity/required − 1.
 Constraints: ``sizing.<muscle>`` [m] (the LP's empty-interval width), ``moment_arm.<muscle>``
 [m] (min_moment_arm − the smallest moment arm in the muscle's own sense),
-``torque.<action>.<gait>`` [-] (1 − capacity/required, worst subject).
+``torque.<action>.<gait>`` [-] (1 − capacity/required, worst subject), and with a ``robustness``
+block ``robust.fit`` [-] (the required share of fit draws − the share the least-served wearer
+fits in, :mod:`exodesign.robustness`).
+
+Margins (``study.margins``): the LP sizes every muscle to its limit minus the margin, and every
+torque requirement is multiplied by the safety factor; the fit draws are checked against the
+McKibben limits themselves.
 """
 from __future__ import annotations
 
@@ -26,6 +32,7 @@ import numpy as np
 from ..actuators import get_size
 from ..geometry import MUSCLE_NAMES
 from ..kinematics import PreparedGait, peaks, prepare_gait, torque_capacity
+from ..robustness import draw_fit_errors, fit_shares, point_map
 from ..sizing import SizingLimits, size_closed_form, size_cvxpy
 from ..study import ACTION_MUSCLE, Study
 
@@ -61,6 +68,10 @@ class Evaluation:
         ε0 of standing-set tendons (``design_space.tendon == "standing"``).
     shared_tendon : ndarray [B, 6] m or None
         The one tendon length of ``design_space.tendon == "shared"``.
+    fit_share : ndarray [B] or None
+        With fit draws: the share of the draws the least-served wearer fits in.
+    fit_worst_contraction, fit_worst_stretch : ndarray [B, 6] or None
+        With fit draws: the largest contraction / stretch of any wearer in any draw.
     """
 
     F: np.ndarray
@@ -77,6 +88,9 @@ class Evaluation:
     binding: np.ndarray
     standing_length_change: np.ndarray | None = None
     shared_tendon: np.ndarray | None = None
+    fit_share: np.ndarray | None = None
+    fit_worst_contraction: np.ndarray | None = None
+    fit_worst_stretch: np.ndarray | None = None
 
     @property
     def feasible(self) -> np.ndarray:
@@ -105,20 +119,61 @@ class Problem:
     study : Study
     space : DesignSpaceMap
     gaits : dict gait name → GaitSet (already selected/resampled; durations applied)
+    holdout : dict gait name → GaitSet of held-out wearers (never searched on), or None
+    fit_draws : False leaves the study's fit draws (``robustness``) out of this problem (the size
+        chart's per-height problems: the draws are checked on the real population)
     """
 
-    def __init__(self, study: Study, space, gaits: dict):
+    def __init__(self, study: Study, space, gaits: dict, holdout: dict | None = None, fit_draws: bool = True):
         self.study = study
         self.space = space
         self.gaits = {g: GaitData(g, gs, prepare_gait(gs), np.asarray(gs.mass_kg, float), np.asarray(gs.phase))
                       for g, gs in gaits.items()}
+        self.holdout = {g: gs for g, gs in (holdout or {}).items() if gs is not None and gs.n_subjects}
         self.objective_names = tuple(study.objectives)
         self.requirements = list(study.requirements)
+        self.torque_safety_factor = float(study.margins.torque_safety_factor)
+        rob = study.robustness
+        self.points = point_map(space.base)
+        self.fit_draws = None
+        if rob is not None and fit_draws:
+            seed = study.optimizer.seed if rob.seed is None else rob.seed
+            self.fit_draws = draw_fit_errors(self.points, rob.draws, attachment_m=rob.attachment_mm / 1000.0,
+                                             pelvic_tilt_rad=np.radians(rob.pelvic_tilt_deg),
+                                             segment_scale_sd=rob.segment_scale_sd, mode=rob.attachment_mode,
+                                             seed=seed)
         names = [f"sizing.{m}" for m in MUSCLE_NAMES] + [f"moment_arm.{m}" for m in MUSCLE_NAMES]
         names += [f"torque.{r.action}.{r.gait}" for r in self.requirements]
+        if self.fit_draws is not None:
+            names.append("robust.fit")
         self.constraint_names = tuple(names)
         lim = study.limits
         self.min_moment_arm = lim.min_moment_arm_m
+
+    def with_gaits(self, gaits: dict, fit_draws: bool = True) -> "Problem":
+        """The same problem (design space, margins, the same fit draws unless ``fit_draws`` is
+        False) on other wearers."""
+        return Problem(self.study, self.space, gaits, fit_draws=fit_draws and self.fit_draws is not None)
+
+    @property
+    def fit_tendon_mode(self) -> str:
+        """How tendons are set in the fit draws: ``refit`` needs standing-set tendons."""
+        rob = self.study.robustness
+        if rob is None or self.study.design_space.tendon != "standing":
+            return "keep"
+        return rob.tendon
+
+    def sizing_limits(self, par: dict):
+        """Contraction and stretch limits the LP sizes to: the McKibben limits minus the margins [B, 6]."""
+        m = self.study.margins
+        return (par["max_contraction"] - m.contraction_points / 100.0,
+                par["max_stretch"] - m.stretch_points / 100.0)
+
+    def required_torque(self, req, mass_kg) -> np.ndarray:
+        """The torque a requirement asks of each wearer, safety factor included [S] N·m."""
+        need = (np.full(len(mass_kg), req.torque_nm) if req.torque_nm is not None
+                else req.torque_nm_per_kg * np.asarray(mass_kg, float))
+        return self.torque_safety_factor * need
 
     # ---- per-size parameters -------------------------------------------------------------
     def size_parameters(self, sizes) -> dict:
@@ -152,7 +207,8 @@ class Problem:
         Lmax = np.concatenate([pk[g].path_length_max for g in order], axis=1)     # [B, ΣS, 6]
         Lmin = np.concatenate([pk[g].path_length_min for g in order], axis=1)
         L0 = np.concatenate([pk[g].path_length_standing for g in order], axis=1)
-        limits = SizingLimits.make(par["max_contraction"], par["max_stretch"], ds.rest_length_m[0],
+        k_size, s_size = self.sizing_limits(par)
+        limits = SizingLimits.make(k_size, s_size, ds.rest_length_m[0],
                                    ds.rest_length_m[1], ds.tendon_length_m[0], ds.tendon_length_m[1])
         if ds.sizing == "cvxpy":
             sz = size_cvxpy(Lmax, Lmin, limits, tendon=ds.tendon, path_length_standing=L0)
@@ -180,8 +236,7 @@ class Problem:
             cap = torque_capacity(batch, gd.prepared, m, l0[:, m], tendon[req.gait][:, :, m], window,
                                   pressure=par["max_pressure"][:, m], diameter=par["diameter"][:, m],
                                   braid_angle=par["braid_angle"][:, m], k=par["k"][:, m])
-            need = (np.full(gd.prepared.n_subjects, req.torque_nm) if req.torque_nm is not None
-                    else req.torque_nm_per_kg * gd.mass_kg)
+            need = self.required_torque(req, gd.mass_kg)
             ratios[:, q] = (cap / need[None, :]).min(axis=1)
         # objectives
         cols = []
@@ -194,12 +249,22 @@ class Problem:
                 cols.append(-(ratios.min(axis=1) - 1.0))
         F = np.stack(cols, axis=1)
         G = np.concatenate([sz.violation, self.min_moment_arm - marm, 1.0 - ratios], axis=1)
+        fit = None
+        if self.fit_draws is not None:
+            fit = fit_shares(batch, self.fit_draws, self.points, [self.gaits[g].prepared for g in order],
+                             rest_length=l0, max_contraction=par["max_contraction"], max_stretch=par["max_stretch"],
+                             tendon_mode=self.fit_tendon_mode, tendon_length=sz.tendon_length,
+                             standing_length_change=sz.standing_length_change)
+            G = np.concatenate([G, (self.study.robustness.share - fit.min_share)[:, None]], axis=1)
         return Evaluation(F=F, G=G, objective_names=self.objective_names, constraint_names=self.constraint_names,
                           rest_length=l0, tendon_length=tendon,
                           velocity_max={g: pk[g].velocity_max_abs.max(axis=1) for g in order},
                           max_contraction=max_contraction, max_stretch=max_stretch, torque_ratio=ratios,
                           sizes=sizes, binding=sz.binding, standing_length_change=sz.standing_length_change,
-                          shared_tendon=sz.tendon_length[:, 0, :] if ds.tendon == "shared" else None)
+                          shared_tendon=sz.tendon_length[:, 0, :] if ds.tendon == "shared" else None,
+                          fit_share=None if fit is None else fit.min_share,
+                          fit_worst_contraction=None if fit is None else fit.worst_contraction,
+                          fit_worst_stretch=None if fit is None else fit.worst_stretch)
 
     def design(self, X, size_index=None, index: int = 0, name: str = "design"):
         """The Design of row ``index`` of a generation, with its sized rest and tendon lengths."""

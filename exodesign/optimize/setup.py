@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import fnmatch
+import zlib
 from dataclasses import replace
 from pathlib import Path
 
@@ -111,6 +112,46 @@ def select_gaits(study: Study, source: str = "<study>", study_dir=".") -> dict:
     return out
 
 
+def holdout_split(gaits: dict, share: float, seed: int) -> tuple[dict, dict, list]:
+    """Hold out a seeded share of the wearers, stratified by dataset and height.
+
+    Within each dataset the wearers (unique subject ids over all gaits) are sorted by height and
+    cut into round(share·n) consecutive height bins; one wearer is drawn from each bin (numpy
+    ``default_rng([seed, crc32(dataset)])``). A held-out subject is held out of every gait.
+
+    Returns
+    -------
+    (search gaits, held-out gaits (None where a gait has none), held-out subject ids)
+    """
+    def person(sub):        # resampled wearers are copies of a source subject: hold the person out
+        col = "source_subject_id" if "source_subject_id" in sub else "subject_id"
+        return sub[col].astype(str).to_numpy()
+
+    rows = {}
+    for g, gs in gaits.items():
+        sub = gs.subjects
+        ds = sub["dataset"].astype(str) if "dataset" in sub else np.full(len(sub), "own", dtype=object)
+        for sid, d, h in zip(person(sub), ds, sub["height_m"].to_numpy(float)):
+            rows.setdefault(sid, (str(d), float(h)))
+    held: set = set()
+    for dataset in sorted({d for d, _ in rows.values()}):
+        ids = sorted((h, sid) for sid, (d, h) in rows.items() if d == dataset)
+        n_hold = int(round(share * len(ids)))
+        if n_hold == 0:
+            continue
+        rng = np.random.default_rng([int(seed) % 2**32, zlib.crc32(dataset.encode())])
+        for part in np.array_split(np.arange(len(ids)), n_hold):
+            held.add(ids[int(rng.choice(part))][1])
+    train, out = {}, {}
+    for g, gs in gaits.items():
+        mask = np.array([i in held for i in person(gs.subjects)], dtype=bool)
+        if mask.all():
+            raise ValueError(f"every {g} wearer would be held out")
+        train[g] = gs.select(mask=~mask) if mask.any() else gs
+        out[g] = gs.select(mask=mask) if mask.any() else None
+    return train, out, sorted(held)
+
+
 def build_problem(study: Study, study_dir=".", source: str = "<study>") -> Problem:
     """The Problem of a study (its design space over the base design, on its population)."""
     base = base_design(study, Path(study_dir), source)
@@ -126,4 +167,27 @@ def build_problem(study: Study, study_dir=".", source: str = "<study>") -> Probl
             raise InputError(source, f"requirements.{q}.phase_percent",
                              f"{lo:g}–{hi:g} % holds no sample of the {req.gait} cycle (one every "
                              f"{100.0 / (len(pct) - 1):g} %); the window is in percent of the cycle, 0–100")
-    return Problem(study, space, gaits)
+    holdout = None
+    if study.holdout is not None and study.holdout.share > 0:
+        seed = study.optimizer.seed if study.holdout.seed is None else study.holdout.seed
+        try:
+            gaits, holdout, _ = holdout_split(gaits, study.holdout.share, seed)
+        except ValueError as e:
+            raise InputError(source, "holdout.share", f"{e}: no wearer is left to search on") from None
+    sizes = {s for i in range(6) for s in ([space.fixed_sizes[i]] + [c for j, cs in space.size_choices if j == i
+                                                                     for c in cs])}
+    from ..actuators import get_size
+
+    m = study.margins
+    for name in sorted(sizes):
+        cat = get_size(name)
+        k = study.limits.max_contraction if study.limits.max_contraction is not None else cat.max_contraction
+        st = study.limits.max_stretch if study.limits.max_stretch is not None else cat.max_stretch
+        if m.contraction_points / 100.0 >= k:
+            raise InputError(source, "margins.contraction_points",
+                             f"{m.contraction_points:g} points leave no contraction of the {name} muscle's "
+                             f"{100 * k:g} % limit")
+        if m.stretch_points / 100.0 > st:
+            raise InputError(source, "margins.stretch_points",
+                             f"{m.stretch_points:g} points exceed the {name} muscle's {100 * st:g} % stretch limit")
+    return Problem(study, space, gaits, holdout=holdout)
