@@ -2,7 +2,7 @@
 
 Exit codes: 0 done; 2 usage error or invalid input (a one-line message naming file and field);
 3 no feasible design (``optimize``/``report``: the least-infeasible report is still written;
-``sweep``: at no height);
+``sweep``: at no height), or ``evaluate --strict``: a wearer does not fit (the folder is still written);
 130 interrupted (Ctrl-C; every finished trial is in the storage, ``--resume`` continues);
 1 unexpected internal error.
 """
@@ -75,7 +75,8 @@ def _command_line(params) -> str:
     if params["subjects"] is not None:
         parts += ["--subjects", params["subjects"]]
     parts += ["--population", params["population"], "--out", str(params["out"]), "--format", params["fmt"]]
-    parts += [flag for flag, on in (("--no-figures", params["no_figures"]), ("--overwrite", params["overwrite"])) if on]
+    parts += [flag for flag, on in (("--no-figures", params["no_figures"]), ("--overwrite", params["overwrite"]),
+                                    ("--strict", params["strict"])) if on]
     return " ".join(shlex.quote(a) for a in parts)
 
 
@@ -97,6 +98,7 @@ def cli():
 @click.option("--format", "fmt", type=click.Choice(["parquet", "csv", "both"]), default="both", show_default=True)
 @click.option("--no-figures", is_flag=True, help="Skip the figures.")
 @click.option("--overwrite", is_flag=True, help="Replace a non-empty --out folder.")
+@click.option("--strict", is_flag=True, help="exit 3 when any wearer does not fit")
 @click.option("--data", "data_files", multiple=True, type=click.Path(dir_okay=False, path_type=Path),
               help="Your own joint-angle file(s) of one subject (.mot/.sto or CSV) instead of the shipped "
                    "population; repeat for several files. Needs --gait walking|running and --height-m.")
@@ -112,12 +114,14 @@ def cli():
 @click.option("--duration-s", type=float, default=None, help="With --data: cycle duration of phase-based files [s].")
 @click.option("--speed-mps", type=float, default=None,
               help="With --data: walking/running speed [m/s] (cycle duration estimated from it).")
-def evaluate(design_file, gait, subjects, population, out, fmt, no_figures, overwrite, data_files,
+def evaluate(design_file, gait, subjects, population, out, fmt, no_figures, overwrite, strict, data_files,
              height_m, mass_kg, subject_id, knee_sign, source_model, grf, duration_s, speed_mps):
-    """Muscle lengths, length changes and velocities of a design over gait cycles.
+    """Muscle lengths, length changes and velocities of a design over gait cycles, and whether it fits
+    each wearer.
 
     DESIGN_FILE is a design YAML (default: the paper preset). Writes per-sample and summary
-    tables, figures (paper Fig. 5-7 style, stick figures) and metadata to --out.
+    tables, the fit verdict per wearer and the limit margins, figures (paper Fig. 5-7 style,
+    stick figures) and metadata to --out.
     """
     import matplotlib
 
@@ -143,7 +147,7 @@ def evaluate(design_file, gait, subjects, population, out, fmt, no_figures, over
             cmd = _command_line(params) + " " + " ".join(shlex.quote(a) for a in extra)
             write_evaluation(result, out, formats=formats, make_figures=not no_figures, overwrite=overwrite,
                              command=cmd)
-            _print_worst(result, out)
+            _print_worst(result, out, strict)
             return
         pop = load_population(population)
         # "both": every gait the population has (e.g. --population wbds is walking only)
@@ -170,7 +174,7 @@ def evaluate(design_file, gait, subjects, population, out, fmt, no_figures, over
         write_evaluation(result, out, formats=formats, make_figures=not no_figures, overwrite=overwrite, command=cmd)
     except ExodesignError as e:
         _fail(str(e))
-    _print_worst(result, out)
+    _print_worst(result, out, strict)
 
 
 def _user_gaitsets(files, gait, height_m, mass_kg, subject_id, knee_sign, model, grf, duration_s, speed_mps):
@@ -190,7 +194,12 @@ def _user_gaitsets(files, gait, height_m, mass_kg, subject_id, knee_sign, model,
         _fail(f"{e.filename}: --data: file not found")
 
 
-def _print_worst(result, out):
+def _print_worst(result, out, strict=False):
+    """The worst peaks per gait, the limit margins, one verdict per wearer; with ``strict`` exit 3
+    when a wearer does not fit."""
+    from .evaluation import fit_table, margin_table
+    from .report.evaluation_report import fit_count_line, fit_lines, margins_lines
+
     summ = result.summary()
     for g, r in result.gaits.items():
         s = summ[summ.gait == g]
@@ -199,7 +208,14 @@ def _print_worst(result, out):
                    + " ".join(f"{100 * v:.1f}%" for v in worst.max_contraction)
                    + "; stretch " + " ".join(f"{100 * v:.1f}%" for v in worst.max_stretch)
                    + "; |v| " + " ".join(f"{v:.2f}" for v in worst.max_abs_velocity_mps) + " m/s")
+    fit = fit_table(summ)
+    for line in margins_lines(margin_table(summ)) + fit_lines(fit) + [fit_count_line(fit)]:
+        click.echo(line)
     click.echo(f"wrote {out}")
+    if strict and not fit.fits.all():
+        n = int((~fit.fits).sum())
+        click.echo(f"error: {n} of {len(fit)} wearers do not fit (--strict)", err=True)
+        sys.exit(EXIT_INFEASIBLE)
 
 
 @cli.command()

@@ -9,7 +9,145 @@ import pandas as pd
 from .actuators import get_size
 from .geometry import Design
 from .kinematics import Kinematics, evaluate
-from .report.tables import kinematics_table, population_table, summary_table
+from .report.tables import LIMIT_TOLERANCE, kinematics_table, population_table, summary_table
+
+#: Columns of ``fit_table`` and ``margin_table``.
+FIT_COLUMNS = ("subject_id", "gait", "height_m", "fits", "verdict", "min_contraction_margin",
+               "min_stretch_margin", "n_failures")
+MARGIN_COLUMNS = ("muscle", "gait", "contraction_limit", "max_contraction", "contraction_margin",
+                  "stretch_limit", "max_stretch", "stretch_margin", "worst_contraction_subject",
+                  "worst_stretch_subject", "min_tendon_length_m")
+_NEEDED = ("subject_id", "gait", "muscle", "rest_length_m", "tendon_length_m", "max_contraction",
+           "max_stretch", "contraction_limit", "stretch_limit")
+
+
+def _require(summary: pd.DataFrame, columns) -> None:
+    missing = [c for c in columns if c not in summary.columns]
+    if missing:
+        raise ValueError(f"summary lacks column(s) {', '.join(missing)} (a summary with limits is needed)")
+
+
+def _decimals_over(observed: float, limit: float) -> tuple[str, str, str]:
+    """``observed``, ``limit`` and ``observed − limit`` (fractions, observed > limit) as percent
+    strings: one decimal, or as many as it takes for the printed values to differ."""
+    lim = f"{100.0 * limit:.6g}"
+    for d in range(1, 13):
+        obs, over = f"{100.0 * observed:.{d}f}", f"{100.0 * (observed - limit):.{d}f}"
+        if float(obs) > float(lim) and float(over) > 0.0:
+            break
+    return obs, lim, over
+
+
+def _tendon_mm(tendon_m: float) -> str:
+    """A negative tendon [m] in mm: one decimal, or as many as it takes not to print zero."""
+    for d in range(1, 13):
+        s = f"{1000.0 * tendon_m:.{d}f}"
+        if float(s) < 0.0:
+            break
+    return s.replace("-", "−")
+
+
+def _failures(rows: pd.DataFrame) -> list[str]:
+    """The failed checks of one wearer's rows (one per muscle), worst first.
+
+    Excesses are compared as fractions of rest length: observed − limit for contraction and
+    stretch, −tendon / rest length for a negative tendon.
+    """
+    found = []      # (excess, order, text)
+    for i, r in enumerate(rows.itertuples(index=False)):
+        k_lim, s_lim = float(r.contraction_limit), float(r.stretch_limit)
+        k, s, t = float(r.max_contraction), float(r.max_stretch), float(r.tendon_length_m)
+        if np.isfinite(k_lim) and k > k_lim + LIMIT_TOLERANCE:
+            obs, lim, over = _decimals_over(k, k_lim)
+            found.append((k - k_lim, 3 * i, f"{r.muscle} contraction {obs} % > {lim} % ({over} points over)"))
+        if np.isfinite(s_lim) and s > s_lim + LIMIT_TOLERANCE:
+            obs, lim, over = _decimals_over(s, s_lim)
+            found.append((s - s_lim, 3 * i + 1, f"{r.muscle} stretch {obs} % > {lim} % ({over} points over)"))
+        if t < -LIMIT_TOLERANCE:
+            found.append((-t / float(r.rest_length_m), 3 * i + 2,
+                          f"{r.muscle} tendon {_tendon_mm(t)} mm < 0 (the muscle is longer than the path standing)"))
+    return [text for _, _, text in sorted(found, key=lambda f: (-f[0], f[1]))]
+
+
+def fit_table(summary: pd.DataFrame) -> pd.DataFrame:
+    """Whether the design fits each wearer: one row per subject × gait (order of ``summary``).
+
+    Parameters
+    ----------
+    summary : DataFrame, one row per subject × gait × muscle, as ``EvaluationResult.summary``
+        returns (with ``contraction_limit`` and ``stretch_limit``).
+
+    Returns
+    -------
+    DataFrame with columns ``FIT_COLUMNS``: subject_id, gait, height_m [m], fits (bool), verdict
+    ("fits" or "fails: " and each failure, worst first, joined with "; "),
+    min_contraction_margin and min_stretch_margin (limit − observed, fractions of rest length,
+    the smallest over the muscles; < 0 over the limit), n_failures.
+
+    A wearer fits when every muscle keeps its contraction and stretch limits and has a tendon
+    ≥ 0, each up to ``LIMIT_TOLERANCE`` (as ``within_limits``). Muscles without a catalogue size
+    have NaN limits: their contraction and stretch are not checked (their tendon is).
+    """
+    _require(summary, _NEEDED + ("height_m",))
+    rows = []
+    for (sid, gait), g in summary.groupby(["subject_id", "gait"], sort=False, observed=True):
+        failures = _failures(g)
+        rows.append({
+            "subject_id": sid,
+            "gait": gait,
+            "height_m": float(g["height_m"].iloc[0]),
+            "fits": not failures,
+            "verdict": "fits" if not failures else "fails: " + "; ".join(failures),
+            "min_contraction_margin": (g["contraction_limit"] - g["max_contraction"]).min(),
+            "min_stretch_margin": (g["stretch_limit"] - g["max_stretch"]).min(),
+            "n_failures": len(failures),
+        })
+    out = pd.DataFrame(rows, columns=list(FIT_COLUMNS))
+    return out.astype({"fits": bool, "n_failures": int, "min_contraction_margin": float,
+                       "min_stretch_margin": float})
+
+
+def _margins_of(s: pd.DataFrame, gait: str) -> list[dict]:
+    rows = []
+    for muscle, g in s.groupby("muscle", sort=False, observed=True):
+        k_lim, s_lim = float(g["contraction_limit"].iloc[0]), float(g["stretch_limit"].iloc[0])
+        ik, is_ = g["max_contraction"].to_numpy().argmax(), g["max_stretch"].to_numpy().argmax()
+        k, st = float(g["max_contraction"].iloc[ik]), float(g["max_stretch"].iloc[is_])
+        rows.append({
+            "muscle": muscle, "gait": gait,
+            "contraction_limit": k_lim, "max_contraction": k, "contraction_margin": k_lim - k,
+            "stretch_limit": s_lim, "max_stretch": st, "stretch_margin": s_lim - st,
+            "worst_contraction_subject": str(g["subject_id"].iloc[ik]),
+            "worst_stretch_subject": str(g["subject_id"].iloc[is_]),
+            "min_tendon_length_m": float(g["tendon_length_m"].min()),
+        })
+    return rows
+
+
+def margin_table(summary: pd.DataFrame) -> pd.DataFrame:
+    """The smallest limit margins over all wearers: one row per gait × muscle, and gait "all"
+    (over every gait) when ``summary`` has more than one gait.
+
+    Parameters
+    ----------
+    summary : DataFrame as ``EvaluationResult.summary`` returns.
+
+    Returns
+    -------
+    DataFrame with columns ``MARGIN_COLUMNS``: muscle, gait, contraction_limit and stretch_limit
+    (fractions of rest length; NaN for a muscle without a catalogue size), max_contraction and
+    max_stretch (the largest over the wearers), contraction_margin and stretch_margin
+    (limit − largest: the smallest margin, < 0 over the limit), worst_contraction_subject and
+    worst_stretch_subject (the wearer of the largest; the first one on ties), min_tendon_length_m [m].
+    """
+    _require(summary, _NEEDED)
+    gaits = list(dict.fromkeys(summary["gait"].astype(str)))
+    rows = []
+    for gait in gaits:
+        rows += _margins_of(summary[summary["gait"].astype(str) == gait], gait)
+    if len(gaits) > 1:
+        rows += _margins_of(summary, "all")
+    return pd.DataFrame(rows, columns=list(MARGIN_COLUMNS))
 
 
 def muscle_limits(design: Design) -> dict:
@@ -55,6 +193,14 @@ class EvaluationResult:
     def population_summary(self) -> pd.DataFrame:
         """Mean ± SD over subjects of each muscle's peaks, per gait."""
         return population_table(self.summary())
+
+    def fit(self) -> pd.DataFrame:
+        """Whether the design fits each wearer, one row per subject × gait (see ``fit_table``)."""
+        return fit_table(self.summary())
+
+    def margins(self) -> pd.DataFrame:
+        """Smallest limit margins over the wearers per gait × muscle (see ``margin_table``)."""
+        return margin_table(self.summary())
 
 
 def evaluate_design(design: Design, gaitsets) -> EvaluationResult:

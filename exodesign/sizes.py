@@ -558,7 +558,7 @@ def _boundary(problem_u, x, si, names) -> tuple:
 
 def size_chart(problem_or_study, candidates_X, heights=None, *, size_index=None, names=None, mode: str = "rescale",
                mass: str = "keep", tendon: str | None = None, tendon_range_m=None, study_dir=".",
-               make_designs: bool = True) -> SizeChart:
+               make_designs: bool = True, prefer: str = "volume") -> SizeChart:
     """The fewest sizes that keep every grid height feasible, from candidate geometries.
 
     Parameters
@@ -571,6 +571,8 @@ def size_chart(problem_or_study, candidates_X, heights=None, *, size_index=None,
     names : G labels of the candidates (default "candidate <g>")
     mode, mass : the population at a grid height (module docstring)
     tendon, tendon_range_m : override ``design_space.tendon`` / ``tendon_length_m``
+    prefer : among candidates that reach equally far, "volume" takes the smallest muscle volume,
+        "order" the first in ``candidates_X`` (candidates ordered by preference, e.g. the knee point first)
 
     Returns
     -------
@@ -588,6 +590,8 @@ def size_chart(problem_or_study, candidates_X, heights=None, *, size_index=None,
 
         problem = build_problem(problem_or_study, study_dir)
     problem = with_tendon_rule(problem, tendon, tendon_range_m)
+    if problem.fit_draws is not None:        # the fit draws are checked on the real population, not per height
+        problem = problem.with_gaits({g: gd.gaitset for g, gd in problem.gaits.items()}, fit_draws=False)
     X = np.atleast_2d(np.asarray(candidates_X, dtype=np.float64))
     if X.shape[1] != problem.space.n_variables:
         raise ValueError(f"candidates_X has {X.shape[1]} columns, the design space {problem.space.n_variables}")
@@ -621,7 +625,9 @@ def size_chart(problem_or_study, candidates_X, heights=None, *, size_index=None,
             vols.append(float((np.pi * par["diameter"] ** 2 / 4.0 * ev.rest_length).sum()))
         return cands[int(np.argmin(vols))]
 
-    pieces, uncovered = greedy_cover(F, tie_break=volume_of)
+    if prefer not in ("volume", "order"):
+        raise ValueError(f"prefer must be volume or order, got {prefer!r}")
+    pieces, uncovered = greedy_cover(F, tie_break=volume_of if prefer == "volume" else (lambda c, i, j: min(c)))
     from .optimize.pareto import STORED_SIGN
 
     sizes = []

@@ -172,15 +172,16 @@ class Margins(_Strict):
 
     The sizing LP sizes every muscle to ``limit − margin`` (contraction and stretch, in percentage
     points of rest length), and every torque requirement is multiplied by ``torque_safety_factor``.
-    Defaults (``docs/optimize.md``): 2 points of contraction (a 20 mm muscle sized to 23 % of its
-    25 % stroke) and 1 point of stretch (3 % of 4 %) absorb about ±5 mm of cuff slip on a 0.3 m
-    muscle; 1.25 on torque covers the scatter of the fitted force law (Martens & Boblan report fit
-    errors up to 4.4 %) and the pressure drop of a real valve and hose.
+    Defaults (``docs/optimize.md``): 3 points of contraction (a 20 mm muscle sized to 22 % of its
+    25 % stroke) and 2.5 points of stretch (1.5 % of 4 %): on a 0.3 m muscle that is 9 and 7.5 mm
+    of length for attachment errors of ±10 mm, measured to keep the default study's limits in ≥ 95 %
+    of its fit draws; 1.25 on torque covers the scatter of the fitted force law (Martens & Boblan
+    report fit errors up to 4.4 %) and the pressure drop of a real valve and hose.
     """
 
-    contraction_points: float = Field(default=2.0, ge=0, lt=50,
+    contraction_points: float = Field(default=3.0, ge=0, lt=50,
                                       description="contraction margin [percentage points of rest length]")
-    stretch_points: float = Field(default=1.0, ge=0, lt=20,
+    stretch_points: float = Field(default=2.5, ge=0, lt=20,
                                   description="stretch margin [percentage points of rest length]")
     torque_safety_factor: float = Field(default=1.25, ge=1.0, le=10.0,
                                         description="every torque requirement is multiplied by this [-]")

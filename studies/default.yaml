@@ -40,3 +40,17 @@ optimizer:
   trials: 5000
   seed: 1
   polish: recommended     # scipy COBYLA on the knee-point design after the search
+margins:        # sized this far inside the McKibben limits [percentage points]; torque requirements × 1.25
+  contraction_points: 3.0
+  stretch_points: 2.5
+  torque_safety_factor: 1.25
+robustness:     # every wearer keeps every limit in >= 95 % of 64 scrambled-Sobol fit draws
+  draws: 64
+  attachment_mm: 10       # each attachment point off by up to ±10 mm along and across its segment
+  attachment_mode: per_point
+  pelvic_tilt_deg: 3
+  segment_scale_sd: 0.03  # thigh and shank length SD around 0.245 H / 0.246 H (WBDS measured leg lengths)
+  tendon: refit           # tendons set standing on the wearer as fitted
+  share: 0.95
+holdout:        # 20 % of each dataset's wearers, stratified by height, never seen by the search
+  share: 0.2

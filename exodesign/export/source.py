@@ -10,8 +10,10 @@
     ``least_infeasible`` (every copy of a trial is the same design; only name and description
     differ);
   - a design-file stem in ``designs/`` (``walking_54``; ``walking_54.yaml`` also accepted);
-  - ``recommended``: the knee point of the ``both`` Pareto set (the row of ``pareto_both.csv``
-    whose ``knee`` is true);
+  - ``recommended``: ``designs/recommended.yaml``, the one design the run's report tells you to
+    build (``metadata.json`` ``recommended``; the size chart's size for the reference height);
+    in run folders without it, the knee point of the ``both`` Pareto set (the row of
+    ``pareto_both.csv`` whose ``knee`` is true);
 
 * or a design YAML file (``exodesign preset --out paper.yaml``, a run's ``designs/*.yaml``, a
   hand-written file), with no ``--design``.
@@ -151,7 +153,11 @@ def resolve_design(run_dir, design_id=None) -> DesignSource:
     if not did:
         raise InputError(str(run_dir), "--design", f"required with a run folder ({_available(files)})")
 
-    if did.lower() == RECOMMENDED:
+    if did.lower() == RECOMMENDED and RECOMMENDED in files:
+        # the one recommended design of the run (report, metadata.json, size chart and this agree)
+        path = files[RECOMMENDED]
+        label = f"run {run_dir}, recommended design"
+    elif did.lower() == RECOMMENDED:
         n, cell = recommended_trial(run_dir)
         path = None
         if cell:

@@ -6,9 +6,11 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
+from ..evaluation import fit_table, margin_table
 from ..geometry import MUSCLE_NAMES
 from . import figures
 from .output import atomic_directory, package_versions, write_json, write_table
+from .tables import LIMIT_TOLERANCE
 
 COLUMN_DOC = """\
 | column | meaning | unit |
@@ -24,6 +26,93 @@ COLUMN_DOC = """\
 | velocity_mps | dl/dt, > 0 lengthening | m/s |
 | moment_arm_m | r = −dL/dθ about the spanned joint's angle | m |
 """
+
+
+FIT_DOC = """\
+| column | meaning | unit |
+|---|---|---|
+| subject_id, gait, height_m | wearer, gait, body height | –, –, m |
+| fits | every muscle within its contraction and stretch limits and its tendon ≥ 0 | bool |
+| verdict | `fits`, or `fails: ` and each failure, worst first, joined with `; ` | – |
+| min_contraction_margin, min_stretch_margin | limit − observed, the smallest over the six muscles; < 0 over the limit | fraction of rest length |
+| n_failures | failed checks (muscle × contraction, stretch, tendon) | – |
+"""
+
+MARGIN_DOC = """\
+| column | meaning | unit |
+|---|---|---|
+| muscle, gait | muscle; gait, or `all` over every gait | – |
+| contraction_limit, stretch_limit | catalogue limits (empty for a muscle without a size) | fraction of rest length |
+| max_contraction, max_stretch | the largest over the wearers | fraction of rest length |
+| contraction_margin, stretch_margin | limit − largest: the smallest margin; < 0 over the limit | fraction of rest length |
+| worst_contraction_subject, worst_stretch_subject | the wearer of the largest | – |
+| min_tendon_length_m | the shortest tendon over the wearers | m |
+"""
+
+
+def _points(margin: float) -> str:
+    """A margin (fraction) in signed percentage points: one decimal, more when a margin beyond
+    the tolerance would print as zero; margins within the tolerance print as +0.0."""
+    if not np.isfinite(margin):
+        return "–"
+    if abs(margin) <= LIMIT_TOLERANCE:
+        return "+0.0"
+    for d in range(1, 13):
+        s = f"{100.0 * margin:+.{d}f}"
+        if float(s) != 0.0:
+            return s
+    return s
+
+
+def _percent(value: float) -> str:
+    return "–" if not np.isfinite(value) else f"{100.0 * value:.6g} %"
+
+
+def _margin_rows(margins):
+    """Rows of gait "all" when there are several gaits, else those of the one gait."""
+    return margins[margins.gait == "all"] if (margins.gait == "all").any() else margins
+
+
+def margins_lines(margins) -> list[str]:
+    """The margins table as text lines, in percentage points of rest length and mm."""
+    rows = _margin_rows(margins)
+    gaits = [g for g in dict.fromkeys(margins.gait) if g != "all"]
+    head = (f"margins over all wearers ({', '.join(gaits)}): limit − largest, percentage points of rest "
+            "length; < 0 over the limit")
+    w = max([len("worst wearer")] + [len(str(v)) for v in rows.worst_contraction_subject]
+            + [len(str(v)) for v in rows.worst_stretch_subject])
+    cols = f"  {'muscle':<18} {'contraction':>11} {'limit':>6}  {'worst wearer':<{w}}  " \
+           f"{'stretch':>7} {'limit':>6}  {'worst wearer':<{w}}  {'shortest tendon':>15}"
+    lines = [head, cols]
+    for r in rows.itertuples(index=False):
+        lines.append(f"  {r.muscle:<18} {_points(r.contraction_margin):>11} {_percent(r.contraction_limit):>6}  "
+                     f"{r.worst_contraction_subject:<{w}}  {_points(r.stretch_margin):>7} "
+                     f"{_percent(r.stretch_limit):>6}  {r.worst_stretch_subject:<{w}}  "
+                     f"{1000.0 * r.min_tendon_length_m:>12.1f} mm")
+    return lines
+
+
+def fit_lines(fit) -> list[str]:
+    """One line per wearer and gait (``<subject_id> <gait>: <verdict>``)."""
+    return [f"{r.subject_id} {r.gait}: {r.verdict}" for r in fit.itertuples(index=False)]
+
+
+def fit_count_line(fit) -> str:
+    """``fits N of M wearers (walking: a of b, running: c of d)``."""
+    per_gait = ", ".join(f"{g}: {int(fit.fits[fit.gait == g].sum())} of {int((fit.gait == g).sum())}"
+                         for g in dict.fromkeys(fit.gait))
+    return f"fits {int(fit.fits.sum())} of {len(fit)} wearers ({per_gait})"
+
+
+def margins_markdown(margins) -> str:
+    """The margins table (one gait or `all`) as Markdown, in percentage points of rest length and mm."""
+    out = ["| muscle | contraction margin (points) | limit | worst wearer | stretch margin (points) | limit "
+           "| worst wearer | shortest tendon (mm) |", "|---|---:|---:|---|---:|---:|---|---:|"]
+    for r in _margin_rows(margins).itertuples(index=False):
+        out.append(f"| {r.muscle} | {_points(r.contraction_margin)} | {_percent(r.contraction_limit)} | "
+                   f"{r.worst_contraction_subject} | {_points(r.stretch_margin)} | {_percent(r.stretch_limit)} | "
+                   f"{r.worst_stretch_subject} | {1000.0 * r.min_tendon_length_m:.1f} |")
+    return "\n".join(out) + "\n"
 
 
 def _save(fig, folder: Path, stem: str) -> list[str]:
@@ -43,6 +132,9 @@ def write_evaluation(result, out, *, formats=("parquet", "csv"), make_figures: b
         summary = result.summary()
         files += write_table(summary, tmp, "summary", formats)
         files += write_table(result.population_summary(), tmp, "population_summary", ("csv",))
+        fit, margins = fit_table(summary), margin_table(summary)
+        files += write_table(fit, tmp, "fit", formats)
+        files += write_table(margins, tmp, "margins", formats)
         result.design.to_yaml(tmp / "design.yaml")
         files.append("design.yaml")
         if make_figures:
@@ -69,6 +161,7 @@ def write_evaluation(result, out, *, formats=("parquet", "csv"), make_figures: b
                                                zip(*np.unique(np.asarray(r.gait.duration_source).astype(str), return_counts=True))},
                     "within_limits_all": bool(summary.loc[summary.gait == g, "within_limits"].all())
                     if "within_limits" in summary else None,
+                    "wearers_fit": int(fit.fits[fit.gait == g].sum()),
                 }
                 for g, r in result.gaits.items()
             },
@@ -87,5 +180,11 @@ def write_evaluation(result, out, *, formats=("parquet", "csv"), make_figures: b
             "muscle has a catalogue size, its limits and `within_limits` (contraction and stretch within "
             "their limits and the tendon not negative: a negative tendon means the design does not fit "
             "that wearer).\n"
+            "\n## fit table (one row per subject × gait)\n\n" + FIT_DOC +
+            "\nA contraction or stretch within 1e-9 of its limit counts as within (as `within_limits`); "
+            "muscles without a catalogue size have no contraction and stretch check.\n"
+            "\n## margins table (one row per gait × muscle, and gait `all` when there are several gaits)\n\n"
+            + MARGIN_DOC +
+            f"\n## Fit\n\n{fit_count_line(fit)}.\n\n" + margins_markdown(margins)
         )
     return out

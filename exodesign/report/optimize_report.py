@@ -294,6 +294,90 @@ def write_run_folder(run_dir, study, study_path, problem, optuna_study, *, seed=
         warnings.warn(msg, RuntimeWarning, stacklevel=2)
     files.append(_write_csv(run_dir / "design_check.csv", check))
 
+    # ---- polishing with scipy (optional) ---------------------------------------------------------------
+    both = sets["both"]
+    polished = []
+    polished_x = {}
+    if study.optimizer.polish != "none" and both.knee is not None:
+        from ..optimize.polish import polish as _polish
+
+        todo = [both.knee_trial] if study.optimizer.polish == "recommended" else [int(n) for n in both.trials["number"]]
+        for n in todo:
+            i = row_of[n]
+            p = _polish(problem, X[i], None if SI is None else SI[i], max_evaluations=study.optimizer.polish_evaluations)
+            stem = f"polished_{n}"
+            d = problem.design(p.x[None, :], None if SI is None else SI[i:i + 1], index=0, name=f"{study.name}-{stem}")
+            d = replace(d, description=f"exodesign optimize, study {study.name}: trial {n} polished with scipy COBYLA")
+            d.to_yaml(run_dir / "designs" / f"{stem}.yaml")
+            files.append(f"designs/{stem}.yaml")
+            feasible = bool(problem.evaluate(p.x[None, :], None if SI is None else SI[i:i + 1]).feasible[0])
+            polished_x[n] = (p.x, feasible and p.dominates)
+            polished.append({"trial": n, "design_file": f"designs/{stem}.yaml", "evaluations": p.evaluations,
+                             "dominates_start": p.dominates, "feasible": feasible,
+                             **{f"{o}.start": float(P.STORED_SIGN[o] * p.F0[j]) for j, o in enumerate(problem.objective_names)},
+                             **{f"{o}.polished": float(P.STORED_SIGN[o] * p.F[j]) for j, o in enumerate(problem.objective_names)}})
+        files.append(_write_csv(run_dir / "polished.csv", pd.DataFrame(polished)))
+
+    # ---- the size chart and the one recommended design -------------------------------------------------
+    from ..optimize.results import recommend
+    from .sweep_report import size_chart_markdown
+
+    candidates, cand_X, cand_SI = [], [], []
+    if both.knee is not None:
+        order = [both.knee_trial] + [int(n) for n in both.trials["number"] if int(n) != both.knee_trial]
+        kx = polished_x.get(both.knee_trial)
+        if kx is not None and kx[1]:
+            i = row_of[both.knee_trial]
+            candidates.append({"name": f"polished trial {both.knee_trial}", "trial": both.knee_trial, "polished": True})
+            cand_X.append(kx[0])
+            cand_SI.append(None if SI is None else SI[i])
+        for n in order:
+            i = row_of[n]
+            candidates.append({"name": f"trial {n}", "trial": n, "polished": False})
+            cand_X.append(X[i])
+            cand_SI.append(None if SI is None else SI[i])
+    chart, size_md = None, "## Size chart\n\nNo feasible design: no size chart.\n\n"
+    if candidates:
+        from ..sizes import size_chart
+
+        CX = np.array(cand_X)
+        CSI = None if SI is None else np.array(cand_SI)
+        for c, x in enumerate(CX):
+            si = None if CSI is None else CSI[c:c + 1]
+            candidates[c]["design"] = problem.design(x[None, :], si, index=0, name=f"{study.name}-recommended")
+        chart = size_chart(problem, CX, size_index=CSI, names=[c["name"] for c in candidates], prefer="order")
+        size_md = size_chart_markdown(chart)
+        files.append(_write_csv(run_dir / "sizes.csv", chart.table()))
+    rec = None
+    answer = None
+    if candidates:
+        knee_reason = both.knee_reason + (" (polished with COBYLA: feasible and dominating its start)"
+                                          if candidates[0]["polished"] else "")
+        answer = recommend(chart, candidates, problem.space.base.reference_height, knee_reason)
+        rec_design = replace(answer.design, name=f"{study.name}-recommended",
+                             description=f"exodesign optimize, study {study.name}: the recommended design — "
+                                         f"{answer.reason}")
+        rec_design.to_yaml(run_dir / "designs" / "recommended.yaml")
+        files.append("designs/recommended.yaml")
+        rec = {"set": "both", "trial": answer.trial, "polished": answer.polished, "reason": answer.reason,
+               "design_file": "designs/recommended.yaml", "geometry": answer.candidate_name,
+               "trial_design_file": design_files[("both", answer.trial)], "feasible": True,
+               "size": answer.size_number,
+               "height_range_m": None if answer.height_range_m is None else list(answer.height_range_m)}
+        answer = replace(answer, design=rec_design)
+    elif len(least):
+        n = int(least["number"].iloc[0])
+        rec = {"set": "least_infeasible", "trial": n, "design_file": design_files[("least_infeasible", n)],
+               "reason": "nothing is feasible: the trial with the smallest total constraint violation",
+               "feasible": False}
+    verdict = _verdict(study, problem, answer, sets, design_files, run_dir) if answer is not None else None
+    diagnosis = None
+    if not any_feasible and len(least):
+        from ..optimize.results import margin_diagnosis
+
+        i = row_of[int(least["number"].iloc[0])]
+        diagnosis = margin_diagnosis(problem, X[i], None if SI is None else SI[i])
+
     # ---- tables ----------------------------------------------------------------------------------
     files.append(_atomic(run_dir / "trials.parquet", lambda p: table.to_parquet(p, index=False)))
     hv = {}
@@ -301,6 +385,12 @@ def write_run_folder(run_dir, study, study_path, problem, optuna_study, *, seed=
         out = s.trials.copy()
         out.insert(1, "knee", [i == s.knee for i in range(len(out))])
         out.insert(2, "design_file", [design_files.get((name, int(n)), "") for n in out["number"]])
+        out.insert(2, "recommended", [rec is not None and rec["feasible"] and int(n) == rec["trial"]
+                                      for n in out["number"]])
+        if verdict is not None and verdict["holdout"] is not None:
+            hold = verdict["holdout"]["per_trial"]
+            out["holdout_fits"] = [hold.get(int(n), (None, None))[0] for n in out["number"]]
+            out["holdout_wearers"] = [hold.get(int(n), (None, None))[1] for n in out["number"]]
         extra = {}
         for m, mn in enumerate(MUSCLE_NAMES):
             idx = [row_of[int(n)] for n in out["number"]]
@@ -323,51 +413,11 @@ def write_run_folder(run_dir, study, study_path, problem, optuna_study, *, seed=
         }
     files.append(_write_json(run_dir / "hypervolume.json", hv))
 
-    # ---- the recommended design ----------------------------------------------------------------------
-    both = sets["both"]
-    rec = None
-    if both.knee is not None:
-        n = both.knee_trial
-        rec = {"set": "both", "trial": n, "reason": both.knee_reason, "design_file": design_files[("both", n)],
-               "feasible": True}
-    elif len(least):
-        n = int(least["number"].iloc[0])
-        rec = {"set": "least_infeasible", "trial": n, "design_file": design_files[("least_infeasible", n)],
-               "reason": "nothing is feasible: the trial with the smallest total constraint violation",
-               "feasible": False}
-
-    # ---- polishing with scipy (optional) ---------------------------------------------------------------
-    polished = []
-    if study.optimizer.polish != "none" and both.knee is not None:
-        from ..optimize.polish import polish as _polish
-
-        todo = [both.knee_trial] if study.optimizer.polish == "recommended" else [int(n) for n in both.trials["number"]]
-        for n in todo:
-            i = row_of[n]
-            p = _polish(problem, X[i], None if SI is None else SI[i], max_evaluations=study.optimizer.polish_evaluations)
-            stem = f"polished_{n}"
-            d = problem.design(p.x[None, :], None if SI is None else SI[i:i + 1], index=0, name=f"{study.name}-{stem}")
-            d = replace(d, description=f"exodesign optimize, study {study.name}: trial {n} polished with scipy COBYLA")
-            d.to_yaml(run_dir / "designs" / f"{stem}.yaml")
-            files.append(f"designs/{stem}.yaml")
-            polished.append({"trial": n, "design_file": f"designs/{stem}.yaml", "evaluations": p.evaluations,
-                             "dominates_start": p.dominates,
-                             **{f"{o}.start": float(P.STORED_SIGN[o] * p.F0[j]) for j, o in enumerate(problem.objective_names)},
-                             **{f"{o}.polished": float(P.STORED_SIGN[o] * p.F[j]) for j, o in enumerate(problem.objective_names)}})
-        files.append(_write_csv(run_dir / "polished.csv", pd.DataFrame(polished)))
-
     # ---- figures/ ----------------------------------------------------------------------------------
     fig_files: list[str] = []
     if make_figures:
         fig_files = _write_figures(run_dir, problem, table, sets, rec)
     files += fig_files
-
-    # ---- the size chart: fewest exoskeleton sizes for 150–200 cm from the Pareto geometries ----------------
-    from .sweep_report import size_chart_section
-
-    size_md, chart = size_chart_section(problem, sets["both"])
-    if chart is not None:
-        files.append(_write_csv(run_dir / "sizes.csv", chart.table()))
 
     # ---- study + metadata ---------------------------------------------------------------------------
     study_dir = None if study_path is None else Path(study_path).resolve().parent
@@ -402,6 +452,8 @@ def write_run_folder(run_dir, study, study_path, problem, optuna_study, *, seed=
                         for k, s in sets.items()},
         "hypervolume": {k: v["hypervolume"] for k, v in hv.items()},
         "recommended": rec,
+        "verdict": _verdict_metadata(verdict),
+        "margin_diagnosis": diagnosis,
         "polished": polished,
         "size_chart": None if chart is None else {"n_sizes": chart.n_sizes, "heights_m": chart.heights_m.tolist(),
                                                   "uncovered_m": chart.uncovered_m, "tendon": chart.tendon},
@@ -419,12 +471,17 @@ def write_run_folder(run_dir, study, study_path, problem, optuna_study, *, seed=
         meta["seed_derivation"] = runner.get("seed_derivation", SEED_DERIVATION)
     if extra_metadata:
         meta.update({k: v for k, v in extra_metadata.items() if k not in meta or meta[k] is None})
+    if verdict is not None:
+        files += verdict["files"]
     files += ["metadata.json", "report.md"]
     meta["files"] = files
     _write_json(run_dir / "metadata.json", meta)
 
     text = _report_md(study, problem, table, sets, least, ev, row_of, rec, hv, check, meta, fig_files,
                       design_files)
+    if verdict is not None:
+        build = _build_this_md(study, problem, verdict, run_dir)
+        text = text.replace("## What was searched", build + "## What was searched", 1)
     if size_md:
         text = text.replace("## Exported designs and their check", size_md + "## Exported designs and their check", 1)
     if polished:
@@ -439,6 +496,90 @@ def write_run_folder(run_dir, study, study_path, problem, optuna_study, *, seed=
                          for o in problem.objective_names] for r in polished]) + "\n"
     _write_text(run_dir / "report.md", text)
     return meta
+
+
+def _verdict(study, problem, answer, sets, design_files, run_dir: Path) -> dict:
+    """The analysis behind the report's first lines (``exodesign.optimize.results.verdict``), its
+    tables written as ``margins.csv`` and ``tolerances.csv``."""
+    from ..optimize.results import verdict as _analyse
+
+    pareto = {int(n): Design.from_yaml(run_dir / design_files[("both", int(n))]) for n in sets["both"].trials["number"]}
+    v = _analyse(problem, answer, pareto)
+    v["answer"] = answer
+    v["files"] = [_write_csv(run_dir / "margins.csv", v["margins"]), _write_csv(run_dir / "tolerances.csv", v["tolerances"])]
+    return v
+
+
+def _verdict_metadata(v) -> dict | None:
+    if v is None:
+        return None
+    out = {k: v[k] for k in ("search", "fit_draws") if v[k] is not None}
+    if v["holdout"] is not None:
+        out["holdout"] = {k: (val if k != "per_trial" else {str(n): list(c) for n, c in val.items()})
+                          for k, val in v["holdout"].items()}
+    m = v["margins"]
+    out["smallest_contraction_margin"] = float(m["contraction_margin"].min())
+    out["smallest_stretch_margin"] = float(m["stretch_margin"].min())
+    t = v["tolerances"]["tolerance_m"]
+    out["smallest_attachment_tolerance_m"] = float(t.min()) if len(t) else None
+    return out
+
+
+def _build_this_md(study, problem, v, run_dir: Path) -> str:
+    """The report's first section: what to build, for which heights, and how well it fits."""
+    a = v["answer"]
+    d = a.design
+    s = "## Build this\n\n"
+    rng = ("every height of the population" if a.height_range_m is None else
+           f"wearers **{100 * a.height_range_m[0]:.1f}–{100 * a.height_range_m[1]:.1f} cm**"
+           + (f" (size {a.size_number} of the size chart)" if a.size_number is not None else ""))
+    s += (f"Build **`designs/recommended.yaml`** for {rng}: the geometry of {a.candidate_name}, "
+          f"tendons {'set on each wearer standing, l* = L(0) − l0·(1 + ε0)' if d.tendon == 'standing' else d.tendon}. "
+          f"Why this design: {a.reason}.\n\n")
+    se = v["search"]
+    line = [f"It fits **{se['fits']} of {se['of']}** searched wearers in its range"]
+    if se.get("outside_range"):
+        line[-1] += f" ({se['outside_range']} outside it belong to other sizes)"
+    h = v["holdout"]
+    if h is not None:
+        line.append(f"**{h['fits']} of {h['of']}** held-out wearers the search never saw "
+                    f"({study.holdout.share:.0%} of the population, stratified by dataset and height)")
+    fd = v["fit_draws"]
+    if fd is not None:
+        line.append(f"and keeps every McKibben limit for every wearer in **{fd['all_within_share']:.1%}** of the "
+                    f"{fd['n_draws']} fit draws (the least-served wearer in {fd['min_share']:.1%}; required "
+                    f"{fd['required_share']:.0%}) at ±{fd['attachment_mm']:g} mm attachment error "
+                    f"({fd['attachment_mode'].replace('_', ' ')}), ±{fd['pelvic_tilt_deg']:g}° pelvic tilt and "
+                    f"{100 * fd['segment_scale_sd']:g} % SD segment lengths")
+    s += "; ".join(line) + ".\n\n"
+    mg = study.margins
+    s += (f"Sized with margins of {mg.contraction_points:g} points of contraction and {mg.stretch_points:g} of "
+          f"stretch, torque requirements × {mg.torque_safety_factor:g}.\n\n")
+    rows = []
+    m = v["margins"]
+    for k, mn in enumerate(MUSCLE_NAMES):
+        mu = d.muscles[k]
+        eps = f"{_pct(mu.standing_length_change, 2)}" if d.tendon == "standing" else "–"
+        r = m.iloc[k]
+        rows.append([mn, mu.size or "–", _mm(mu.rest_length), eps,
+                     f"{_pct(r['max_contraction'])} / {_pct(r['contraction_limit'], 0)}",
+                     f"{100 * r['contraction_margin']:.2f}",
+                     f"{_pct(r['max_stretch'])} / {_pct(r['stretch_limit'], 0)}", f"{100 * r['stretch_margin']:.2f}"])
+    s += _table(["muscle", "size", "rest length [mm]", "ε0 (standing)", "max contraction / limit",
+                 "contraction margin [points]", "max stretch / limit", "stretch margin [points]"], rows)
+    s += ("\nMargins: the smallest over every wearer in the range (searched and held out), limit − worst value "
+          "(`margins.csv`).\n\n")
+    from ..tolerance import tolerance_markdown
+
+    tol = v["tolerances"]
+    s += ("How far each attachment coordinate may be off on its own before some wearer reaches a McKibben "
+          "limit (`tolerances.csv`; the five smallest):\n\n")
+    s += tolerance_markdown(tol.nsmallest(5, "tolerance_m")) + "\n"
+    rd = run_dir.as_posix()
+    s += ("Check and export it (each command runs as printed):\n\n```bash\n"
+          f"exodesign evaluate {rd}/designs/recommended.yaml --gait both --out {rd}/check-recommended\n"
+          f"exodesign export {rd} --design recommended --format osim --out {rd}/recommended.osim\n```\n\n")
+    return s
 
 
 def write_resolved_study(run_dir, study, study_path=None) -> str:
@@ -584,8 +725,7 @@ def _recommended_section(study, problem, table, rec, ev, row_of, design_files) -
     i = row_of[n]
     r = table[table["number"] == n].iloc[0]
     base = space.base
-    s = f"Trial **{n}** — `{rec['design_file']}`. Why: {rec['reason']}.\n\n"
-    s += f"Check it: `exodesign evaluate {rec['design_file']}`.\n\n"
+    s = f"Trial **{n}** — `{rec.get('trial_design_file', rec['design_file'])}`. Why: {rec['reason']}.\n\n"
     s += _table(["objective", "value"], [[f"`{o}`", _obj_display(o, float(r[P.OBJECTIVE_COLUMNS[o]]))]
                                          for o in problem.objective_names]) + "\n"
     par = problem.size_parameters(ev.sizes[i:i + 1])
@@ -669,7 +809,10 @@ def _report_md(study, problem, table, sets, least, ev, row_of, rec, hv, check, m
             rows.append([int(r["number"]), _g(r["total_violation"]), "; ".join(viol),
                          design_files[("least_infeasible", int(r["number"]))]])
         s += _table(["trial", "total violation", "violated constraints (value)", "design file"], rows) + "\n"
-        s += ("Relax the limits or requirements these constraints come from, or widen the design space. "
+        if meta.get("margin_diagnosis"):
+            s += ("Margins (`margins:` in the study) and the closest design: "
+                  + "; ".join(meta["margin_diagnosis"]) + ".\n\n")
+        s += ("Relax the limits, margins or requirements these constraints come from, or widen the design space. "
               "Details of the closest design:\n\n")
         s += _recommended_section(study, problem, table, rec, ev, row_of, design_files)
 

@@ -60,6 +60,7 @@ def summary_table(kin: Kinematics, gait, gait_name: str, limits=None, design_ind
     limits : dict or None
         ``{"max_contraction": [6], "max_stretch": [6]}`` fractions; adds ``within_limits``: the
         contraction and stretch within their limits and the tendon not negative (the wearer fits).
+        A NaN limit (a muscle without a catalogue size) is not checked.
 
     Returns
     -------
@@ -99,8 +100,8 @@ def summary_table(kin: Kinematics, gait, gait_name: str, limits=None, design_ind
         out["contraction_limit"] = kmax
         out["stretch_limit"] = smax
         # the sizing puts muscles exactly at their limits: within 1e-9 (rounding) counts as within
-        out["within_limits"] = ((out["max_contraction"] <= kmax + LIMIT_TOLERANCE)
-                                & (out["max_stretch"] <= smax + LIMIT_TOLERANCE)
+        out["within_limits"] = ((np.isnan(kmax) | (out["max_contraction"] <= kmax + LIMIT_TOLERANCE))
+                                & (np.isnan(smax) | (out["max_stretch"] <= smax + LIMIT_TOLERANCE))
                                 & (out["tendon_length_m"] >= -LIMIT_TOLERANCE))
     return out
 

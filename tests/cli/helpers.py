@@ -16,6 +16,7 @@ RUNNING = ["fukuchi-run-g01s01", "fukuchi-run-g02s21"]
 TABLE_FILES = {
     "kinematics.parquet", "kinematics.csv", "summary.parquet", "summary.csv",
     "population_summary.csv", "design.yaml", "metadata.json", "README.md",
+    "fit.parquet", "fit.csv", "margins.parquet", "margins.csv",
 }
 FIGURE_STEMS = ("fig5_walking", "fig6_running", "fig7_velocities", "stick_walking", "stick_running")
 
