@@ -457,7 +457,7 @@ def sweep(study_file, heights, out, trials, design, mode, mass, seed, jobs, heig
 @cli.command()
 @click.argument("run_dir", type=click.Path(path_type=Path))
 @click.option("--design", "design_id", default=None,
-              help="Trial number, design-file stem in designs/, or 'recommended' (knee point of the both set); "
+              help="Trial number, design-file stem in designs/, or 'recommended' (designs/recommended.yaml: the design the report says to build); "
                    "leave out when RUN_DIR is a design file.")
 @click.option("--format", "fmt", type=click.Choice(["yaml", "osim", "mjcf", "mot"]), default=None,
               help="Default: from the --out suffix.")
