@@ -171,7 +171,7 @@ def problem_on(problem, groups):
         if not sets:
             raise ValueError(f"no {g} subject in these heights")
         gaits[g] = concat_gaitsets(sets)
-    return Problem(problem.study, problem.space, gaits, fit_draws=False)
+    return Problem(problem.study, problem.space, gaits, fit_draws=problem.fit_draws is not None)
 
 
 def with_tendon_rule(problem, tendon: str | None = None, tendon_range_m=None):
@@ -590,8 +590,6 @@ def size_chart(problem_or_study, candidates_X, heights=None, *, size_index=None,
 
         problem = build_problem(problem_or_study, study_dir)
     problem = with_tendon_rule(problem, tendon, tendon_range_m)
-    if problem.fit_draws is not None:        # the fit draws are checked on the real population, not per height
-        problem = problem.with_gaits({g: gd.gaitset for g, gd in problem.gaits.items()}, fit_draws=False)
     X = np.atleast_2d(np.asarray(candidates_X, dtype=np.float64))
     if X.shape[1] != problem.space.n_variables:
         raise ValueError(f"candidates_X has {X.shape[1]} columns, the design space {problem.space.n_variables}")

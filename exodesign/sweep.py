@@ -330,9 +330,10 @@ def _resolve_design(design, study, study_dir, problem, runs, source):
             if ok:
                 mid = runs[len(runs) // 2].height_m
                 r = min(ok, key=lambda r: (abs(r.height_m - mid), r.height_m))
-                path = r.run_dir / r.recommended["design_file"]
-                return (Design.from_yaml(path), f"the recommended design of {100 * r.height_m:g} cm "
-                        f"(`{r.label}/{r.recommended['design_file']}`)", r.height_m)
+                # the design sized at that height (a height run's recommended.yaml is its size chart's size)
+                file = r.recommended.get("trial_design_file", r.recommended["design_file"])
+                return (Design.from_yaml(r.run_dir / file), f"the recommended design of {100 * r.height_m:g} cm "
+                        f"(`{r.label}/{file}`)", r.height_m)
         from .optimize.setup import base_design
 
         d = base_design(study, Path(study_dir), source)

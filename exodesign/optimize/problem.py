@@ -272,9 +272,13 @@ class Problem:
         si = None if size_index is None else np.atleast_2d(size_index)[index:index + 1]
         ev = self.evaluate(X[index:index + 1], si)
         from dataclasses import replace as _replace
-        d = self.space.to_design(X[index], sizes=ev.sizes[0], rest_length=ev.rest_length[0],
+        # an infeasible sizing's lower bound can exceed every rest length the study allows: a least-
+        # infeasible design file gets the longest allowed instead (its sizing.* constraint says by how much)
+        rest = np.minimum(ev.rest_length[0], self.study.design_space.rest_length_m[1])
+        d = self.space.to_design(X[index], sizes=ev.sizes[0], rest_length=rest,
                                  tendon_length=None if ev.shared_tendon is None else ev.shared_tendon[0], name=name)
         if ev.standing_length_change is not None:
             d = _replace(d, tendon="standing", muscles=tuple(
-                _replace(m, standing_length_change=float(e)) for m, e in zip(d.muscles, ev.standing_length_change[0])))
+                _replace(m, standing_length_change=float(np.clip(e, -0.49, 0.49)))      # (clipped when infeasible)
+                for m, e in zip(d.muscles, ev.standing_length_change[0])))
         return d

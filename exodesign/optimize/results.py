@@ -171,7 +171,7 @@ def verdict(problem, answer: Recommendation, pareto_designs: dict) -> dict:
     ----------
     problem : Problem (searched wearers in ``problem.gaits``, held-out ones in ``problem.holdout``)
     answer : Recommendation
-    pareto_designs : dict trial number → Design of the ``both`` set (checked on the held-out wearers)
+    pareto_designs : dict trial number → Design of the Pareto sets (checked on the held-out wearers)
 
     Returns
     -------

@@ -37,6 +37,9 @@ REPORT_ROWS = 40
 FIGURE_SUBJECTS = 400
 #: Least-infeasible trials reported (and exported) when nothing is feasible.
 N_LEAST_INFEASIBLE = 5
+#: Candidate geometries of the size chart: the knee point and the members of the ``both`` set
+#: nearest to it (each costs one problem evaluation per height interval, fit draws included).
+MAX_CHART_CANDIDATES = 16
 
 METADATA_FORMAT = "exodesign-optimize-run/1"
 
@@ -246,6 +249,11 @@ def write_run_folder(run_dir, study, study_path, problem, optuna_study, *, seed=
                         f"exported trials differ from a re-evaluation with this study (max |Δ| {bad:.3g}): "
                         "was the study or the population changed after the run?")
 
+    # McKibben limits of every exported trial [B, 6]: margins = limit − the worst wearer's value
+    if ev is not None:
+        _par = problem.size_parameters(ev.sizes)
+        lim_k, lim_s = _par["max_contraction"], _par["max_stretch"]
+
     # ---- designs/ (one folder swap) ------------------------------------------------------------------
     design_files: dict[tuple, str] = {}
     check_rows = []
@@ -324,7 +332,11 @@ def write_run_folder(run_dir, study, study_path, problem, optuna_study, *, seed=
 
     candidates, cand_X, cand_SI = [], [], []
     if both.knee is not None:
-        order = [both.knee_trial] + [int(n) for n in both.trials["number"] if int(n) != both.knee_trial]
+        # the knee point first, then the other members by their distance from it (normalised objectives)
+        Fb = P.normalise_front(both.F)
+        dist = np.linalg.norm(Fb - Fb[both.knee][None, :], axis=1)
+        numbers = [int(n) for n in both.trials["number"]]
+        order = [numbers[k] for k in np.argsort(dist, kind="stable")][:MAX_CHART_CANDIDATES]
         kx = polished_x.get(both.knee_trial)
         if kx is not None and kx[1]:
             i = row_of[both.knee_trial]
@@ -388,7 +400,7 @@ def write_run_folder(run_dir, study, study_path, problem, optuna_study, *, seed=
         out.insert(2, "recommended", [rec is not None and rec["feasible"] and int(n) == rec["trial"]
                                       for n in out["number"]])
         if verdict is not None and verdict["holdout"] is not None:
-            hold = verdict["holdout"]["per_trial"]
+            hold = verdict["holdout"]["per_trial"]     # every exported Pareto design
             out["holdout_fits"] = [hold.get(int(n), (None, None))[0] for n in out["number"]]
             out["holdout_wearers"] = [hold.get(int(n), (None, None))[1] for n in out["number"]]
         extra = {}
@@ -398,6 +410,10 @@ def write_run_folder(run_dir, study, study_path, problem, optuna_study, *, seed=
             extra[f"rest_length_m.{mn}"] = [float(ev.rest_length[i, m]) for i in idx] if idx else []
             extra[f"max_contraction.{mn}"] = [float(ev.max_contraction[i, m]) for i in idx] if idx else []
             extra[f"max_stretch.{mn}"] = [float(ev.max_stretch[i, m]) for i in idx] if idx else []
+            extra[f"contraction_margin.{mn}"] = [float(lim_k[i, m] - ev.max_contraction[i, m]) for i in idx] if idx else []
+            extra[f"stretch_margin.{mn}"] = [float(lim_s[i, m] - ev.max_stretch[i, m]) for i in idx] if idx else []
+        if ev is not None and ev.fit_share is not None:
+            extra["fit_share"] = [float(ev.fit_share[row_of[int(n)]]) for n in out["number"]]
         out = pd.concat([out, pd.DataFrame(extra, index=out.index)], axis=1)
         files.append(_write_csv(run_dir / f"pareto_{name}.csv", out))
         ref = P.reference_point(s.objectives)
@@ -478,7 +494,8 @@ def write_run_folder(run_dir, study, study_path, problem, optuna_study, *, seed=
     _write_json(run_dir / "metadata.json", meta)
 
     text = _report_md(study, problem, table, sets, least, ev, row_of, rec, hv, check, meta, fig_files,
-                      design_files)
+                      design_files, hold=None if verdict is None or verdict["holdout"] is None
+                      else verdict["holdout"]["per_trial"])
     if verdict is not None:
         build = _build_this_md(study, problem, verdict, run_dir)
         text = text.replace("## What was searched", build + "## What was searched", 1)
@@ -503,7 +520,8 @@ def _verdict(study, problem, answer, sets, design_files, run_dir: Path) -> dict:
     tables written as ``margins.csv`` and ``tolerances.csv``."""
     from ..optimize.results import verdict as _analyse
 
-    pareto = {int(n): Design.from_yaml(run_dir / design_files[("both", int(n))]) for n in sets["both"].trials["number"]}
+    pareto = {n: Design.from_yaml(run_dir / f) for (set_name, n), f in sorted(design_files.items())
+              if set_name != "least_infeasible"}
     v = _analyse(problem, answer, pareto)
     v["answer"] = answer
     v["files"] = [_write_csv(run_dir / "margins.csv", v["margins"]), _write_csv(run_dir / "tolerances.csv", v["tolerances"])]
@@ -703,7 +721,7 @@ def _searched_section(study, problem) -> str:
     return s
 
 
-def _pareto_table(s, problem, ev, row_of) -> str:
+def _pareto_table(s, problem, ev, row_of, hold=None) -> str:
     space = problem.space
     rows = []
     for pos, (_, r) in enumerate(s.trials.head(REPORT_ROWS).iterrows()):
@@ -712,9 +730,19 @@ def _pareto_table(s, problem, ev, row_of) -> str:
         cells += [_obj_cell(o, float(r[P.OBJECTIVE_COLUMNS[o]])) for o in problem.objective_names]
         cells += [str(r[n]) for n in space.size_names]
         cells += [f"{1000 * ev.rest_length[i].sum():.0f}"]
+        par = problem.size_parameters(ev.sizes[i:i + 1])
+        cells += [f"{100 * (par['max_contraction'][0] - ev.max_contraction[i]).min():.2f}",
+                  f"{100 * (par['max_stretch'][0] - ev.max_stretch[i]).min():.2f}"]
+        if ev.fit_share is not None:
+            cells += [_pct(ev.fit_share[i])]
+        if problem.holdout and hold is not None:
+            h = hold.get(int(r["number"]))
+            cells += ["–" if h is None else f"{h[0]} / {h[1]}"]
         rows.append(cells)
     head = (["trial"] + [_obj_header(o) for o in problem.objective_names] + list(space.size_names)
-            + ["Σ rest length [mm]"])
+            + ["Σ rest length [mm]", "smallest contraction margin [points]", "smallest stretch margin [points]"]
+            + (["fit draws kept (least-served wearer)"] if ev.fit_share is not None else [])
+            + (["held-out wearers fitted"] if problem.holdout and hold is not None else []))
     more = f"\n({len(s) - REPORT_ROWS} more rows in the CSV.)\n" if len(s) > REPORT_ROWS else ""
     return _table(head, rows) + more
 
@@ -777,7 +805,8 @@ def _recommended_section(study, problem, table, rec, ev, row_of, design_files) -
     return s + "\n"
 
 
-def _report_md(study, problem, table, sets, least, ev, row_of, rec, hv, check, meta, fig_files, design_files) -> str:
+def _report_md(study, problem, table, sets, least, ev, row_of, rec, hv, check, meta, fig_files, design_files,
+               hold=None) -> str:
     c = meta["trials"]
     s = f"# exodesign optimize — {study.name}\n\n"
     if study.description:
@@ -823,7 +852,7 @@ def _report_md(study, problem, table, sets, least, ev, row_of, rec, hv, check, m
     for name, ps in sets.items():
         s += f"### `{name}`: {', '.join(ps.objectives)} — {len(ps)} design{'' if len(ps) == 1 else 's'} (`pareto_{name}.csv`)\n\n"
         if len(ps):
-            s += _pareto_table(ps, problem, ev, row_of) + "\n"
+            s += _pareto_table(ps, problem, ev, row_of, hold) + "\n"
         else:
             s += "Empty: no feasible trial.\n\n"
     s += "### Hypervolume\n\n"

@@ -39,7 +39,7 @@ def test_default_hypervolume_stays_above_the_reference(default_study_run):
 
 def test_every_pareto_design_keeps_every_muscle_within_its_limits(default_study_run, tmp_path):
     """Re-evaluate each exported design file with `exodesign evaluate`, not the optimizer's numbers."""
-    files = sorted({p.name.split("_", 1)[1]: p for p in Path(default_study_run, "designs").glob("*.yaml")}.values())
+    files = sorted({p.name.split("_", 1)[1]: p for p in Path(default_study_run, "designs").glob("*_*.yaml")}.values())
     assert files
     runner = CliRunner()
     for f in files:
@@ -110,3 +110,20 @@ def test_ctrl_c_while_writing_the_results_exits_130_and_says_how_to_finish(tmp_p
     r = CliRunner().invoke(cli, ["report", str(out)])
     assert r.exit_code in (0, 3), (r.output, r.exception)
     assert len(pd.read_parquet(out / "trials.parquet")) == 40 and (out / "report.md").exists()
+
+
+def test_the_recommended_design_fits_every_wearer_of_its_range(default_study_run, tmp_path):
+    """designs/recommended.yaml, re-evaluated with `exodesign evaluate --strict` on the wearers of its heights."""
+    meta = json.loads((default_study_run / "metadata.json").read_text())
+    rec = meta["recommended"]
+    lo, hi = rec["height_range_m"]
+    out = tmp_path / "rec"
+    r = CliRunner().invoke(cli, ["evaluate", str(default_study_run / rec["design_file"]), "--out", str(out),
+                                 "--no-figures", "--format", "parquet"])
+    assert r.exit_code == 0, r.output
+    fit = pd.read_parquet(out / "fit.parquet")
+    inside = fit[(fit.height_m >= lo - 1e-9) & (fit.height_m <= hi + 1e-9)]
+    assert len(inside) and inside.fits.all(), inside.loc[~inside.fits].head()
+    v = meta["verdict"]
+    assert v["holdout"]["fits"] == v["holdout"]["of"]                  # every held-out wearer of its range
+    assert v["fit_draws"]["min_share"] >= v["fit_draws"]["required_share"]

@@ -144,7 +144,7 @@ def test_same_seed_same_draws_and_common_random_numbers():
 
 
 def test_margins_that_make_the_lp_infeasible_are_named(tmp_path):
-    data = {**ROBUST, "name": "too_much_margin", "margins": {"contraction_points": 24.0, "stretch_points": 3.9}}
+    data = {**ROBUST, "name": "too_much_margin", "margins": {"contraction_points": 24.0, "stretch_points": 2.9}}
     data.pop("robustness")
     study = study_from_dict(data)
     problem = build_problem(study, ".")
@@ -156,4 +156,4 @@ def test_margins_that_make_the_lp_infeasible_are_named(tmp_path):
         meta = write_run_folder(tmp_path, study, None, problem, ostudy, seed=1)
     assert meta["recommended"]["feasible"] is False
     text = (tmp_path / "report.md").read_text()
-    assert "without the contraction margin (24 points)" in text or "without the stretch margin (3.9 points)" in text
+    assert "without the contraction margin (24 points)" in text or "without the stretch margin (2.9 points)" in text

@@ -66,7 +66,8 @@ def test_exported_designs_reproduce_the_problem(run):
     """Each design YAML loads and re-evaluates to the problem's worst contraction/stretch (1e-9)."""
     prob = run.problem
     table = pd.read_parquet(run.folder / "trials.parquet").set_index("number")
-    files = sorted((run.folder / "designs").glob("*.yaml"))
+    # recommended.yaml is the size chart's size, sized for its height range (tests/optimize_report/test_recommended.py)
+    files = sorted(p for p in (run.folder / "designs").glob("*.yaml") if p.stem != "recommended")
     assert files
     for path in files:
         n = int(path.stem.rsplit("_", 1)[1])

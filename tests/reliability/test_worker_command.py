@@ -55,6 +55,7 @@ def test_workers_join_a_running_launcher(tmp_path, shared_storage):
 def _small_study(tmp_path, trials=300):
     d = yaml.safe_load((REPO / "studies" / "default.yaml").read_text())
     d.update(name="joinme")
+    d.pop("robustness", None)       # the workers, not the fit draws, are under test: feasible designs in 300 trials
     d["optimizer"].update(trials=trials, population_size=50, polish="none")
     path = tmp_path / "study.yaml"
     path.write_text(yaml.safe_dump(d))

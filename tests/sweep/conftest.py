@@ -23,6 +23,8 @@ STUDY = {
                       "torque_nm_per_kg": 0.10}],
     "objectives": ["walking_velocity", "running_velocity", "volume"],
     "optimizer": {"population_size": 10, "trials": 40, "seed": 3},
+    # the covering cases below were built on the McKibben limits themselves
+    "margins": {"contraction_points": 0.0, "stretch_points": 0.0, "torque_safety_factor": 1.0},
 }
 
 

@@ -128,7 +128,7 @@ def test_sizing_bounds_agree_with_the_closed_form(tiny_problem, candidates, rule
         pk = [peaks(batch, gd.prepared) for gd in pr.gaits.values()]
         cat = lambda name: np.concatenate([getattr(p, name) for p in pk], axis=1)  # noqa: E731
         par = pr.size_parameters(pr.space.sizes_of(None, 1))
-        lim = SizingLimits.make(par["max_contraction"], par["max_stretch"], ds.rest_length_m[0], ds.rest_length_m[1],
+        lim = SizingLimits.make(*pr.sizing_limits(par), ds.rest_length_m[0], ds.rest_length_m[1],
                                 *ds.tendon_length_m)
         sz = size_closed_form(cat("path_length_max"), cat("path_length_min"), lim, tendon=rule,
                               path_length_standing=cat("path_length_standing"))
