@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from exodesign.optimize.pareto import trials_table
 from exodesign.optimize.runner import run_study
 from exodesign.optimize.setup import build_problem
 from exodesign.study import load_study
@@ -55,8 +56,7 @@ def main(argv=None) -> int:
         t = time.perf_counter()
         result = run_study(study, problem, Path(tmp) / "run")
         search_s = time.perf_counter() - t
-        trials = result.study.get_trials(deepcopy=False)
-        feasible = sum(1 for tr in trials if all(c <= 0 for c in tr.system_attrs.get("constraints", [1])))
+        feasible = int(trials_table(result.study, problem)["feasible"].sum())
     out = {"draws": args.draws, "trials": args.trials, "subjects": {g: gd.prepared.n_subjects for g, gd in problem.gaits.items()},
            "setup_s": round(setup_s, 3), "search_s": round(search_s, 2), "wall_s": round(setup_s + search_s, 2),
            "designs_per_s": round(args.trials / search_s, 1), "n_feasible": feasible,
