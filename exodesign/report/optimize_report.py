@@ -827,7 +827,8 @@ def _report_md(study, problem, table, sets, least, ev, row_of, rec, hv, check, m
     if rec is None:
         s += "No complete trial to report.\n\n"
     elif rec["feasible"]:
-        s += "### Recommended design (knee point of the `both` Pareto set)\n\n"
+        s += ("### The recommended geometry as searched (its trial, sized on the searched wearers; "
+              "`designs/recommended.yaml` is sized for its size's heights, see *Build this*)\n\n")
         s += _recommended_section(study, problem, table, rec, ev, row_of, design_files)
     else:
         s += ("### No feasible design\n\n**No trial satisfies every constraint.** The least-infeasible "
