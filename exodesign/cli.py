@@ -318,6 +318,7 @@ def optimize(study_file, out, resume, seed, trials, storage_url, workers, quiet)
         require_folder_path(run_dir)
         created = not run_dir.exists()
         from .optimize.runner import run_study
+        from .optimize.storage import stored_url
         from .optimize.workers import run_workers, workers_mode
         from .report.optimize_report import write_resolved_study, write_run_folder
 
@@ -326,7 +327,7 @@ def optimize(study_file, out, resume, seed, trials, storage_url, workers, quiet)
         cmd = " ".join(shlex.quote(a) for a in ["exodesign", "optimize", str(study_file), "--out", str(run_dir)]
                        + (["--resume"] if resume else []) + (["--seed", str(seed)] if seed is not None else [])
                        + (["--trials", str(trials)] if trials is not None else [])
-                       + (["--storage", storage_url] if storage_url else [])
+                       + (["--storage", stored_url(storage_url)] if storage_url else [])
                        + (["--workers", str(workers)] if workers is not None else []))
         if not resume and run_dir.exists() and (run_dir / "run.json").exists():
             raise InputError(str(run_dir), "--out", "already holds a run; continue it with --resume or choose "

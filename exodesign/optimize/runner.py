@@ -66,7 +66,7 @@ from optuna.trial import TrialState
 from .pareto import study_reference_point
 from .progress import make_progress
 from .storage import (RunFolderLock, SharedStore, StorageError, is_journal_url, open_storage, read_run_json,
-                      run_storage_url, study_names, write_run_json)
+                      run_storage_url, shown_url, stored_url, study_names, write_run_json)
 
 try:  # optuna internal: Study.tell without the deep copy of the returned trial
     from optuna.study._tell import _tell_with_warning
@@ -373,10 +373,10 @@ def run_study(study, problem, run_dir, *, storage_url=None, resume: bool = False
         storage = handle.storage
         exists = name in study_names(storage)
         if not resume and exists:
-            raise StorageError(f"storage {url} already holds a study named {name!r}; resume it (--resume) "
+            raise StorageError(f"storage {shown_url(url)} already holds a study named {name!r}; resume it (--resume) "
                                "or rename the study")
         if resume and not exists:
-            raise StorageError(f"nothing to resume: storage {url} holds no study named {name!r}")
+            raise StorageError(f"nothing to resume: storage {shown_url(url)} holds no study named {name!r}")
 
         with _quiet_optuna():
             if exists:
@@ -452,7 +452,7 @@ def run_study(study, problem, run_dir, *, storage_url=None, resume: bool = False
                 if handle.kind == "journal":
                     n_stored = len(storage.get_all_trials(persistent._study_id, deepcopy=False))
                     if n_stored != n_persisted:
-                        raise StorageError(f"storage {url}: study {name!r} has {n_stored} trials, expected "
+                        raise StorageError(f"storage {shown_url(url)}: study {name!r} has {n_stored} trials, expected "
                                            f"{n_persisted} — is another process writing to it?")
                 n_done += rec["evaluations"]
                 n_feasible += rec["feasible"]
@@ -501,7 +501,7 @@ def _run_info(info, name, url, embedded, algorithm, pop_size, seed, budget, time
     info.setdefault("format", RUN_FORMAT)
     info.setdefault("sessions", [])
     info.setdefault("started_at", _now())
-    info.update(study_name=name, storage_url=url, embedded=embedded, algorithm=algorithm,
+    info.update(study_name=name, storage_url=stored_url(url), embedded=embedded, algorithm=algorithm,
                 population_size=pop_size, seed=seed, budget={"trials": budget, "time_budget_s": time_budget})
     return info
 
@@ -509,11 +509,11 @@ def _run_info(info, name, url, embedded, algorithm, pop_size, seed, budget, time
 def _check_signature(persistent, signature, n_obj, url) -> None:
     if len(persistent.directions) != n_obj or any(d != optuna.study.StudyDirection.MINIMIZE
                                                   for d in persistent.directions):
-        raise StorageError(f"storage {url}: study {persistent.study_name!r} has {len(persistent.directions)} "
+        raise StorageError(f"storage {shown_url(url)}: study {persistent.study_name!r} has {len(persistent.directions)} "
                            f"objective(s), the study file {n_obj}")
     stored = persistent.user_attrs.get("exodesign")
     if stored is None:
-        raise StorageError(f"storage {url}: study {persistent.study_name!r} was not written by exodesign")
+        raise StorageError(f"storage {shown_url(url)}: study {persistent.study_name!r} was not written by exodesign")
     for key in ("objectives", "constraints", "variables", "sizes", "algorithm", "population_size"):
         if stored.get(key) != signature.get(key):
             raise StorageError(f"cannot resume study {persistent.study_name!r}: its {key} changed since the run "

@@ -532,6 +532,30 @@ def shown_url(url) -> str:
         return str(url)
 
 
+def stored_url(url):
+    """A storage URL as it may be written down (run.json, metadata, report, study attributes): an
+    RDB URL without its password. The password stays with the process that was given it; a later
+    ``exodesign report``/``worker``/``--resume`` gets it from ``--storage`` or, for PostgreSQL,
+    from ``PGPASSWORD`` or a password file (``~/.pgpass``, ``PGPASSFILE``), which libpq reads."""
+    if not is_shared_url(url):
+        return url
+    try:
+        from sqlalchemy.engine import URL, make_url
+
+        u = make_url(url)
+        if u.password is None:
+            return url
+        return URL.create(u.drivername, username=u.username, host=u.host, port=u.port, database=u.database,
+                          query=u.query).render_as_string(hide_password=False)
+    except Exception:  # noqa: BLE001 — not an RDB URL sqlalchemy knows: nothing to strip
+        return url
+
+
+def same_storage(a, b) -> bool:
+    """Two storage URLs name the same storage (passwords ignored)."""
+    return stored_url(a) == stored_url(b)
+
+
 def run_storage_url(run_dir, info: dict | None, study_name: str, url: str | None, resume: bool) -> tuple[str, bool]:
     """The storage of a run folder: (URL, embedded).
 
@@ -550,7 +574,8 @@ def run_storage_url(run_dir, info: dict | None, study_name: str, url: str | None
         if info is not None or (embedded_path.exists() and embedded_path.stat().st_size > 0):
             raise StorageError(f"{run_dir}: already holds a run (study {info.get('study_name', study_name) if info else study_name!r});"
                                " resume it (resume=True, --resume) or choose another run folder")
-    elif info is not None and not info.get("embedded", False) and info.get("storage_url") not in (None, url):
+    elif info is not None and not info.get("embedded", False) and info.get("storage_url") is not None \
+            and not same_storage(info["storage_url"], url):
         raise StorageError(f"{run_dir}: the run used storage {shown_url(info['storage_url'])}, not {shown_url(url)}")
     if resume and is_journal_url(url) and not journal_path_of(url).exists():
         raise StorageError(f"nothing to resume: {journal_path_of(url)} does not exist")
@@ -580,7 +605,7 @@ def open_storage(url, *, prepare: bool = False, shared: bool = False) -> Storage
                                f"{': ' + e.filename if getattr(e, 'filename', None) else ''})") from None
         return StorageHandle(storage, url, "journal", backend, notes)
     if not isinstance(url, str) or "://" not in url:
-        raise StorageError(f"storage {url!r}: expected an optuna storage URL (sqlite:///…, postgresql://…) "
+        raise StorageError(f"storage {shown_url(url)!r}: expected an optuna storage URL (sqlite:///…, postgresql://…) "
                            f"or {JOURNAL_PREFIX}<path>")
     try:
         # several workers: a connection dropped by a server restart is replaced, not reused

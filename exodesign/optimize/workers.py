@@ -52,8 +52,8 @@ from . import runner as _r
 from .pareto import study_reference_point
 from .runner import GenerationRecord, RunResult, _Front, _now, _quiet_optuna
 from .storage import (SEED_DERIVATION, RunFolderLock, SharedStore, StorageError, StorageHandle, is_evaluated_trial,
-                      is_shared_url, open_storage, read_run_json, recorded_storage_url, run_storage_url, shown_url,
-                      study_names, write_run_json)
+                      is_shared_url, open_storage, read_run_json, recorded_storage_url, run_storage_url, same_storage,
+                      shown_url, stored_url, study_names, write_run_json)
 
 logger = logging.getLogger("exodesign.optimize")
 
@@ -198,6 +198,7 @@ class WorkerResult:
         d = asdict(self)
         d.pop("generations")
         d["n_generations"] = len(self.generations)
+        d["storage_url"] = stored_url(self.storage_url)      # records are written to the storage and run.json
         return d
 
 
@@ -622,10 +623,10 @@ def resolve_worker_target(target, storage_url=None):
             raise InputError(str(study_file), None, "file not found: the run folder has no resolved study")
         study, folder = load_study(study_file)
         url = recorded_storage_url(target, info)
-        if storage_url is not None and storage_url != url:
-            if not info.get("embedded", False):
+        if storage_url is not None:
+            if not same_storage(storage_url, url) and not info.get("embedded", False):
                 raise InputError(str(target), "--storage", f"the run uses storage {shown_url(url)}, not {shown_url(storage_url)}")
-            url = storage_url
+            url = storage_url            # the one given may carry the password the record leaves out
         problem = build_problem(study, folder, str(study_file))
         return study, problem, url, target
     if not target.exists():

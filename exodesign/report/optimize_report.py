@@ -25,7 +25,7 @@ import yaml
 from ..errors import InputError
 from ..geometry import MUSCLE_NAMES, Design
 from ..optimize import pareto as P
-from ..optimize.storage import SEED_DERIVATION, WORKER_KEY, recorded_storage_url
+from ..optimize.storage import SEED_DERIVATION, WORKER_KEY, recorded_storage_url, stored_url
 from .output import atomic_directory, package_versions
 
 #: Largest |difference| allowed between the problem's and an exported design's re-evaluated
@@ -167,6 +167,7 @@ def resolved_study_dict(study, study_dir=None) -> dict:
     from ..presets import PRESETS
 
     d = study.model_dump(mode="json")
+    d["storage"] = stored_url(d.get("storage"))          # never a password on disk
     base = d["design_space"]["base"]
     if base not in PRESETS and study_dir is not None and not Path(base).is_absolute():
         d["design_space"]["base"] = str((Path(study_dir) / base).resolve())
@@ -451,7 +452,7 @@ def write_run_folder(run_dir, study, study_path, problem, optuna_study, *, seed=
         "study_path": None if study_path is None else str(Path(study_path).resolve()),
         "study_dir": None if study_dir is None else str(study_dir),
         "optuna_study_name": optuna_study.study_name,
-        "storage_url": storage_url,
+        "storage_url": stored_url(storage_url),
         "seed": seed,
         "command": command,
         "status": status,
@@ -1001,7 +1002,15 @@ def report_from_run_dir(run_dir, *, make_figures: bool = True) -> dict:
                                  run_dir / HEIGHT_MARKER)
     storage_url = recorded_storage_url(run_dir, meta) or _first(meta, "storage")
     storage = open_storage(storage_url, run_dir)
-    names = optuna.study.get_all_study_names(storage)
+    try:
+        names = optuna.study.get_all_study_names(storage)
+    except Exception as e:  # noqa: BLE001 — unreachable server, missing password, missing driver
+        from ..optimize.storage import shown_url
+
+        why = (str(e).strip().splitlines() or [type(e).__name__])[0][:200]
+        raise InputError(str(run_dir / "run.json"), "storage_url",
+                         f"cannot open {shown_url(str(storage_url))} ({why}); the run folder records no password: "
+                         "give it in PGPASSWORD or a password file (~/.pgpass)") from None
     name = None
     for cand in (_first(runner, "optuna_study_name", "study_name"), _first(ours, "optuna_study_name"), study.name):
         if cand in names:

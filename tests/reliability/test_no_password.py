@@ -1,0 +1,89 @@
+"""A storage password is used, never written: not in the run folder, not in the shared database."""
+from __future__ import annotations
+
+import subprocess
+import sys
+from urllib.parse import urlsplit, urlunsplit
+
+import pytest
+import yaml
+
+from exodesign.optimize.storage import same_storage, shown_url, stored_url
+
+from ._helpers import ENV
+
+SECRET = "Pw-9f3kq-never-on-disk"
+
+STUDY = {
+    "format": "exodesign-study/1",
+    "name": "secret",
+    "population": {"subjects": ["wbds-walk-s0[1-4]", "fukuchi-run-g01s0[1-4]"]},
+    "design_space": {"variables": [{"muscles": "all", "points": ["origin", "insertion"],
+                                    "coordinates": ["along", "offset"], "delta_m": [-0.03, 0.03]}]},
+    "objectives": ["walking_velocity", "running_velocity", "volume"],
+    "optimizer": {"population_size": 20, "trials": 120, "seed": 2, "polish": "none"},
+}
+
+
+def _with_password(url: str) -> str:
+    p = urlsplit(url)
+    user_host = p.netloc.split("@", 1)
+    user, host = (user_host[0], user_host[1]) if len(user_host) == 2 else ("postgres", user_host[0])
+    return urlunsplit((p.scheme, f"{user.split(':')[0]}:{SECRET}@{host}", p.path, p.query, p.fragment))
+
+
+def _cli(*args, cwd):
+    return subprocess.run([sys.executable, "-m", "exodesign.cli", *map(str, args)], cwd=cwd, env=ENV,
+                          capture_output=True, text=True, timeout=600)
+
+
+def test_stored_url_drops_only_the_password():
+    url = "postgresql+psycopg://ana:s3cr%40t@db.lab.example:5433/exo?sslmode=require"
+    assert stored_url(url) == "postgresql+psycopg://ana@db.lab.example:5433/exo?sslmode=require"
+    assert "s3cr" not in shown_url(url) and same_storage(url, stored_url(url))
+    assert not same_storage(url, "postgresql+psycopg://ana@db.lab.example:5433/other")
+    assert stored_url("journal:/tmp/x/study.journal") == "journal:/tmp/x/study.journal"
+    assert stored_url(None) is None
+
+
+@pytest.mark.slow
+def test_a_password_in_the_storage_url_is_written_nowhere(tmp_path, pg_url):
+    url = _with_password(pg_url)
+    assert SECRET in url
+    study = tmp_path / "secret.yaml"
+    study.write_text(yaml.safe_dump({**STUDY, "storage": url}))
+    run = tmp_path / "run"
+    outputs = []
+    r = _cli("optimize", study, "--out", run, "--storage", url, "--workers", "2", "--quiet", cwd=tmp_path)
+    outputs.append(r.stdout + r.stderr)
+    assert r.returncode in (0, 3), r.stderr[-2000:]
+    # the run is continued and reported without the password being given again (the test server trusts)
+    r = _cli("report", run, cwd=tmp_path)
+    outputs.append(r.stdout + r.stderr)
+    assert r.returncode in (0, 3), r.stderr[-2000:]
+    r = _cli("worker", run, "--storage", url, "--trials", "140", "--quiet", cwd=tmp_path)
+    outputs.append(r.stdout + r.stderr)
+    assert r.returncode == 0, r.stderr[-2000:]
+    files = [p for p in run.rglob("*") if p.is_file()]
+    assert any(p.name == "report.md" for p in files) and any(p.name == "run.json" for p in files)
+    hits = [str(p.relative_to(run)) for p in files if SECRET.encode() in p.read_bytes()]
+    assert hits == []
+    assert all(SECRET not in o for o in outputs)
+    # every row of every table of the shared database
+    import psycopg
+
+    p = urlsplit(pg_url)
+    with psycopg.connect(urlunsplit(("postgresql",) + tuple(p[1:])), autocommit=True) as c:
+        tables = [t for (t,) in c.execute("SELECT tablename FROM pg_tables WHERE schemaname = 'public'")]
+        assert "study_system_attributes" in tables and "study_user_attributes" in tables
+        n_rows = 0
+        for t in tables:
+            for row in c.execute(f'SELECT * FROM "{t}"'):
+                n_rows += 1
+                assert SECRET not in repr(row), (t, row)
+    assert n_rows > 140
+    # the record names the storage without the password
+    import json
+
+    info = json.loads((run / "run.json").read_text())
+    assert info["storage_url"] == stored_url(url) and same_storage(info["storage_url"], url)
