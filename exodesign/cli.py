@@ -294,6 +294,8 @@ def _remove_unused_run_dir(run_dir: Path) -> None:
 @click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path),
               help="Run folder (default: the study's output, else runs/<name>).")
 @click.option("--resume", is_flag=True, help="Continue the study stored in the run folder / storage.")
+@click.option("--overwrite", is_flag=True,
+              help="Start a run folder of the same study over (only the files a run writes are removed).")
 @click.option("--seed", type=int, default=None, help="Override optimizer.seed.")
 @click.option("--trials", type=click.IntRange(min=1), default=None, help="Override optimizer.trials (total).")
 @click.option("--storage", "storage_url", default=None,
@@ -302,7 +304,7 @@ def _remove_unused_run_dir(run_dir: Path) -> None:
               help="Worker processes on this host, all on one study (any storage; with an RDB --storage, "
                    "other hosts can join with `exodesign worker`).")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
-def optimize(study_file, out, resume, seed, trials, storage_url, workers, quiet):
+def optimize(study_file, out, resume, overwrite, seed, trials, storage_url, workers, quiet):
     """Search attachment points (with rest and tendon lengths sized by the LP) for a study.
 
     Writes the storage, all trials, Pareto sets for walking, running and both, hypervolume,
@@ -318,6 +320,7 @@ def optimize(study_file, out, resume, seed, trials, storage_url, workers, quiet)
         require_folder_path(run_dir)
         created = not run_dir.exists()
         from .optimize.runner import run_study
+        from .optimize.run_folder import check_run_folder, clear_run_folder
         from .optimize.storage import stored_url
         from .optimize.workers import run_workers, workers_mode
         from .report.optimize_report import write_resolved_study, write_run_folder
@@ -325,13 +328,15 @@ def optimize(study_file, out, resume, seed, trials, storage_url, workers, quiet)
         seed_used = study.optimizer.seed if seed is None else seed
         url = storage_url or study.storage
         cmd = " ".join(shlex.quote(a) for a in ["exodesign", "optimize", str(study_file), "--out", str(run_dir)]
-                       + (["--resume"] if resume else []) + (["--seed", str(seed)] if seed is not None else [])
+                       + (["--resume"] if resume else []) + (["--overwrite"] if overwrite else [])
+                       + (["--seed", str(seed)] if seed is not None else [])
                        + (["--trials", str(trials)] if trials is not None else [])
                        + (["--storage", stored_url(storage_url)] if storage_url else [])
                        + (["--workers", str(workers)] if workers is not None else []))
-        if not resume and run_dir.exists() and (run_dir / "run.json").exists():
-            raise InputError(str(run_dir), "--out", "already holds a run; continue it with --resume or choose "
-                                                    "another folder")
+        check_run_folder(run_dir, study.name, resume=resume, overwrite=overwrite,
+                         field="--out" if out is not None or not study.output else "output")
+        if overwrite and run_dir.exists():
+            clear_run_folder(run_dir)            # the previous run's own files; nothing else
         overrides = {k: v for k, v in (("trials", trials), ("seed", seed)) if v is not None}
         if overrides:      # the study as searched: the report and the resolved file show the budget and seed used
             study = study.model_copy(update={"optimizer": study.optimizer.model_copy(update=overrides)})

@@ -444,6 +444,9 @@ def run_sweep(study_path, heights, out=None, *, trials: int | None = None, desig
         out = (Path(folder) / f"{study.output}-sweep") if study.output else Path("runs") / f"{study.name}-sweep"
     out = Path(out)
     require_folder_path(out)
+    from .optimize.run_folder import check_sweep_folder
+
+    check_sweep_folder(out, study.name)
     if command is None:
         command = (f"exodesign sweep {study_path} --heights {spec} --out {out}"
                    + (f" --trials {trials}" if trials is not None else "") + (f" --mode {mode}" if mode != "rescale" else "")

@@ -25,6 +25,7 @@ import yaml
 from ..errors import InputError
 from ..geometry import MUSCLE_NAMES, Design
 from ..optimize import pareto as P
+from ..optimize.run_folder import is_run_design_file, is_run_figure_file
 from ..optimize.storage import SEED_DERIVATION, WORKER_KEY, recorded_storage_url, stored_url
 from .output import atomic_directory, package_versions
 
@@ -258,7 +259,7 @@ def write_run_folder(run_dir, study, study_path, problem, optuna_study, *, seed=
     # ---- designs/ (one folder swap) ------------------------------------------------------------------
     design_files: dict[tuple, str] = {}
     check_rows = []
-    with atomic_directory(run_dir / "designs", overwrite=True) as tmp:
+    with atomic_directory(run_dir / "designs", overwrite=True, ours=is_run_design_file) as tmp:
         first_file = {}
         members = [(name, s.trials) for name, s in sets.items()] + [("least_infeasible", least)]
         for set_name, rows in members:
@@ -620,7 +621,7 @@ def _write_figures(run_dir: Path, problem, table, sets, rec) -> list[str]:
     out: list[str] = []
     objs = list(problem.objective_names)
     both = sets["both"]
-    with atomic_directory(run_dir / "figures", overwrite=True) as tmp:
+    with atomic_directory(run_dir / "figures", overwrite=True, ours=is_run_figure_file) as tmp:
         knee = rec["trial"] if rec else None
         if len(objs) == 1:
             out += _save_fig(OF.objective_history(table, objs[0], both.trials, knee), tmp, f"pareto_{objs[0]}")

@@ -33,11 +33,14 @@ def check_out_folder(out, overwrite: bool = False) -> Path:
 
 
 @contextmanager
-def atomic_directory(out, overwrite: bool = False):
+def atomic_directory(out, overwrite: bool = False, ours=None):
     """Yield a temporary folder next to ``out``; on success it replaces ``out`` in one rename.
 
     An existing non-empty ``out`` is refused unless ``overwrite``; on any error (or Ctrl-C) the
-    temporary folder is removed and ``out`` is left as it was.
+    temporary folder is removed and ``out`` is left as it was. ``ours(name) -> bool`` names the
+    files the toolkit writes into ``out``: every other entry of the old ``out`` that the new one does
+    not have is copied into it before the swap (a user's own file is never lost: the original stays
+    in the old folder until the new one is in place).
     """
     shown = str(out)
     out = check_out_folder(out, overwrite)
@@ -56,6 +59,18 @@ def atomic_directory(out, overwrite: bool = False):
         raise
     old = out.parent / f".{out.name}.old-{os.getpid()}"
     moved = False
+    if ours is not None and out.is_dir():
+        for p in list(out.iterdir()):
+            if not ours(p.name) and not (tmp / p.name).exists():
+                try:
+                    if p.is_dir() and not p.is_symlink():
+                        shutil.copytree(p, tmp / p.name, symlinks=True)
+                    else:
+                        shutil.copy2(p, tmp / p.name, follow_symlinks=False)
+                except OSError as e:
+                    shutil.rmtree(tmp, ignore_errors=True)
+                    raise InputError(shown, "--out", f"cannot keep {p.name} ({e.strerror or e}); nothing was "
+                                                     "replaced") from None
     try:
         if out.exists():
             out.rename(old)

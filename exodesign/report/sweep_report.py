@@ -352,7 +352,7 @@ def write_sweep_folder(result, *, figures: bool = True, t_start: float | None = 
         result.fixed_design.to_yaml(out / "fixed_design.yaml")
         files.append("fixed_design.yaml")
     design_files = {}
-    with atomic_directory(out / "designs", overwrite=True) as tmp:
+    with atomic_directory(out / "designs", overwrite=True, ours=lambda name: False) as tmp:
         for rule, ch in result.charts.items():
             files.append(_write_csv(out / f"sizes_{rule}.csv", ch.table()))
             design_files[rule] = {}
@@ -364,7 +364,7 @@ def write_sweep_folder(result, *, figures: bool = True, t_start: float | None = 
                     files.append(f"designs/{name}")
     fig_files = []
     if figures:
-        with atomic_directory(out / "figures", overwrite=True) as tmp:
+        with atomic_directory(out / "figures", overwrite=True, ours=lambda name: False) as tmp:
             ok_rows = result.table[result.table.get("recommended_feasible", pd.Series(False, index=result.table.index))
                                    .fillna(False).astype(bool)] if len(result.table) else result.table
             lim = problem.size_parameters(np.array([problem.space.fixed_sizes], dtype=object))

@@ -1,0 +1,148 @@
+"""A run never deletes or replaces a file it did not write: output folders are new, empty, or its own."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import yaml
+
+from exodesign.optimize.run_folder import (check_run_folder, check_sweep_folder, clear_run_folder,
+                                           is_run_design_file, is_run_figure_file)
+from exodesign.report.output import atomic_directory
+from exodesign.errors import InputError
+
+from .helpers import assert_one_line_error, run_cli
+
+STUDY = Path(__file__).resolve().parents[2] / "studies" / "walking_only.yaml"
+
+
+def _user_folder(tmp_path) -> Path:
+    s = tmp_path / "s"
+    (s / "designs").mkdir(parents=True)
+    (s / "designs" / "my_design.yaml").write_text("my own design\n")
+    (s / "walking_only.yaml").write_text(STUDY.read_text())
+    return s
+
+
+def _snapshot(folder: Path) -> dict:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
+
+
+@pytest.mark.parametrize("command", ["optimize", "sweep"])
+def test_a_folder_of_the_users_files_is_refused_and_left_as_it_was(tmp_path, command):
+    s = _user_folder(tmp_path)
+    before = _snapshot(s)
+    args = [command, s / "walking_only.yaml", "--out", s, "--trials", "10"] + (["--heights", "170"] if command == "sweep" else [])
+    r = run_cli(*args)
+    assert_one_line_error(r, str(s), "--out", "designs/my_design.yaml" if command == "optimize" else "designs",
+                          "new or empty folder")
+    assert _snapshot(s) == before
+
+
+def test_output_dot_in_the_study_is_refused_naming_the_field(tmp_path):
+    s = _user_folder(tmp_path)
+    d = yaml.safe_load(STUDY.read_text())
+    d["output"] = "."
+    (s / "walking_only.yaml").write_text(yaml.safe_dump(d))
+    before = _snapshot(s)
+    r = run_cli("optimize", s / "walking_only.yaml", "--trials", "10")
+    assert_one_line_error(r, "output", "not an exodesign run")
+    assert _snapshot(s) == before
+
+
+def test_run_folder_rules(tmp_path):
+    run = tmp_path / "run"
+    check_run_folder(run, "a")                               # new
+    run.mkdir()
+    check_run_folder(run, "a")                               # empty
+    (run / "run.json").write_text('{"study_name": "a"}')
+    with pytest.raises(InputError, match="--resume.*--overwrite"):
+        check_run_folder(run, "a")
+    check_run_folder(run, "a", resume=True)
+    check_run_folder(run, "a", overwrite=True)
+    with pytest.raises(InputError, match="not both"):
+        check_run_folder(run, "a", resume=True, overwrite=True)
+    with pytest.raises(InputError, match="holds a run of study 'a', not 'b'"):
+        check_run_folder(run, "b", resume=True)
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "notes.txt").write_text("x")
+    with pytest.raises(InputError, match=r"not an exodesign run \(e.g. notes.txt\)"):
+        check_run_folder(other, "a")
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(InputError, match="is a file"):
+        check_run_folder(tmp_path / "file", "a")
+
+
+def test_sweep_folder_rules(tmp_path):
+    out = tmp_path / "sw"
+    check_sweep_folder(out, "a")
+    out.mkdir()
+    (out / "sweep.json").write_text('{"study": "a"}')
+    check_sweep_folder(out, "a")
+    with pytest.raises(InputError, match="sweep of study 'a', not 'b'"):
+        check_sweep_folder(out, "b")
+    (out / "sweep.json").unlink()
+    (out / "my.txt").write_text("x")
+    with pytest.raises(InputError, match=r"not an exodesign sweep \(e.g. my.txt\)"):
+        check_sweep_folder(out, "a")
+
+
+def test_overwrite_clears_only_the_files_a_run_writes(tmp_path):
+    run = tmp_path / "run"
+    (run / "designs").mkdir(parents=True)
+    (run / "figures").mkdir()
+    for name in ("run.json", "study.journal", "report.md", "trials.parquet", "notes.txt"):
+        (run / name).write_text("x")
+    for name in ("both_12.yaml", "recommended.yaml", "polished_12.yaml", "my_design.yaml"):
+        (run / "designs" / name).write_text("x")
+    for name in ("pareto_a__b.png", "recommended_fig7_velocities.pdf", "my_plot.png"):
+        (run / "figures" / name).write_text("x")
+    gone = clear_run_folder(run)
+    left = sorted(str(p.relative_to(run)) for p in run.rglob("*") if p.is_file())
+    assert left == ["designs/my_design.yaml", "figures/my_plot.png", "notes.txt"]
+    assert "designs/both_12.yaml" in gone and "report.md" in gone
+    assert is_run_design_file("least_infeasible_3.yaml") and not is_run_design_file("both.yaml")
+    assert is_run_figure_file("pareto_walking_velocity.png") and not is_run_figure_file("pareto.txt")
+
+
+def test_a_replaced_folder_keeps_the_users_files(tmp_path):
+    out = tmp_path / "designs"
+    out.mkdir()
+    (out / "both_1.yaml").write_text("old")
+    (out / "mine.yaml").write_text("mine")
+    (out / "sub").mkdir()
+    (out / "sub" / "deep.txt").write_text("deep")
+    with atomic_directory(out, overwrite=True, ours=is_run_design_file) as tmp:
+        (tmp / "both_2.yaml").write_text("new")
+    assert sorted(p.name for p in out.iterdir()) == ["both_2.yaml", "mine.yaml", "sub"]
+    assert (out / "sub" / "deep.txt").read_text() == "deep"
+    # a failure inside leaves the old folder exactly as it was
+    with pytest.raises(RuntimeError):
+        with atomic_directory(out, overwrite=True, ours=is_run_design_file) as tmp:
+            (tmp / "both_3.yaml").write_text("x")
+            raise RuntimeError("boom")
+    assert sorted(p.name for p in out.iterdir()) == ["both_2.yaml", "mine.yaml", "sub"]
+
+
+@pytest.mark.slow
+def test_resume_report_and_overwrite_keep_a_users_files_in_a_run_folder(tmp_path):
+    run = tmp_path / "run"
+    r = run_cli("optimize", STUDY, "--out", run, "--trials", "20", "--quiet")
+    assert r.returncode == 0, r.stderr
+    (run / "designs" / "my_design.yaml").write_text("mine\n")
+    (run / "figures" / "my_plot.png").write_bytes(b"\x89PNG mine")
+    (run / "notes.txt").write_text("notes\n")
+    r = run_cli("optimize", STUDY, "--out", run, "--trials", "20", "--quiet")
+    assert_one_line_error(r, "already holds a run", "--overwrite")
+    for args in (["report", run], ["optimize", STUDY, "--out", run, "--trials", "40", "--resume", "--quiet"],
+                 ["optimize", STUDY, "--out", run, "--trials", "20", "--overwrite", "--quiet"]):
+        r = run_cli(*args)
+        assert r.returncode == 0, (args, r.stderr)
+        assert (run / "designs" / "my_design.yaml").read_text() == "mine\n"
+        assert (run / "figures" / "my_plot.png").read_bytes() == b"\x89PNG mine"
+        assert (run / "notes.txt").read_text() == "notes\n"
+    assert len(list((run / "designs").glob("both_*.yaml"))) >= 1
+    other = Path(__file__).resolve().parents[2] / "studies" / "running_only.yaml"
+    r = run_cli("optimize", other, "--out", run, "--trials", "10", "--overwrite")
+    assert_one_line_error(r, "holds a run of study 'walking_only', not 'running_only'")
