@@ -336,15 +336,14 @@ class Design:
     @classmethod
     def from_yaml(cls, path) -> "Design":
         """Load a design YAML file (safe loader)."""
+        from .errors import InputError
+        from .yamlio import load_yaml
+
         path = Path(path)
         try:
-            data = yaml.safe_load(path.read_text())
-        except FileNotFoundError:
-            raise DesignError(str(path), None, "file not found") from None
-        except yaml.YAMLError as e:
-            mark = getattr(e, "problem_mark", None)
-            where = f"line {mark.line + 1}" if mark else None
-            raise DesignError(str(path), where, f"not valid YAML ({getattr(e, 'problem', e)})") from None
+            data = load_yaml(path, "design file")
+        except InputError as e:
+            raise DesignError(e.source, e.field, e.problem) from None
         if not isinstance(data, dict):
             raise DesignError(str(path), None, "expected a mapping at the top level")
         return cls.from_dict(data, source=str(path))

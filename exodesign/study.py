@@ -13,7 +13,6 @@ import json
 from pathlib import Path
 from typing import Literal
 
-import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from .errors import InputError, field_and_message
@@ -32,8 +31,26 @@ COORDINATES = ("along", "offset")
 SIZES = ("10mm", "20mm", "40mm")
 
 
+def _takes_bool(annotation) -> bool:
+    import typing
+
+    return annotation is bool or any(_takes_bool(a) for a in typing.get_args(annotation))
+
+
 class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _no_true_for_a_number(cls, data):
+        """``trials: true`` is not 1 trial: a YAML boolean where a number belongs is an error."""
+        if isinstance(data, dict):
+            for name, f in cls.model_fields.items():
+                v = data.get(name)
+                items = v if isinstance(v, (list, tuple)) else [v]
+                if any(isinstance(x, bool) for x in items) and not _takes_bool(f.annotation):
+                    raise ValueError(f"{name}: expected a number or text, got {v!r} (a YAML boolean)")
+        return data
 
 
 class Resample(_Strict):
@@ -226,8 +243,10 @@ class TorqueRequirement(_Strict):
                     "ankle_plantar_flexion", "ankle_dorsiflexion"]
     gait: Literal["walking", "running"]
     phase_percent: tuple[float, float] = (0.0, 100.0)
-    torque_nm: float | None = Field(default=None, ge=0, allow_inf_nan=False)
-    torque_nm_per_kg: float | None = Field(default=None, ge=0, allow_inf_nan=False)
+    torque_nm: float | None = Field(default=None, ge=0, le=2000.0, allow_inf_nan=False,
+                                    description="[N·m]; a human joint moment stays far below 2000")
+    torque_nm_per_kg: float | None = Field(default=None, ge=0, le=20.0, allow_inf_nan=False,
+                                           description="[N·m/kg]; peak biological moments are 1–4 N·m/kg")
 
     @model_validator(mode="after")
     def _one(self):
@@ -295,20 +314,14 @@ class Study(_Strict):
 
 
 def load_study(path) -> tuple[Study, Path]:
-    """Read and validate a study file; returns (study, its folder for relative paths)."""
+    """Read and validate a study file; returns (study, its folder for relative paths).
+
+    Bounded, safe and strict reading (:mod:`exodesign.yamlio`: regular files only, a size limit,
+    duplicate keys refused)."""
+    from .yamlio import load_yaml
+
     path = Path(path)
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise StudyError(str(path), None, "file not found") from None
-    except (IsADirectoryError, PermissionError, UnicodeDecodeError) as e:
-        raise StudyError(str(path), None, f"cannot read ({type(e).__name__})") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        raise StudyError(str(path), f"line {mark.line + 1}" if mark else None,
-                         f"not valid YAML ({getattr(e, 'problem', None) or 'syntax error'})") from None
+    data = load_yaml(path, "study file")
     if not isinstance(data, dict):
         raise StudyError(str(path), None, "expected a mapping at the top level")
     return study_from_dict(data, str(path)), path.parent

@@ -161,6 +161,17 @@ def build_problem(study: Study, study_dir=".", source: str = "<study>") -> Probl
         raise InputError(source, "design_space", str(e).removeprefix("design_space: ")) from None
     gaits = select_gaits(study, source, study_dir)
     for q, req in enumerate(study.requirements):
+        if req.torque_nm_per_kg is not None:      # a per-kg requirement needs every wearer's mass
+            gs = gaits[req.gait]
+            missing = [sid for sid, m in zip(gs.subject_ids, np.asarray(gs.mass_kg, float)) if not np.isfinite(m)]
+            if missing:
+                own = {(f.subject_id or f"user-{Path(f.paths[0]).stem}"): i
+                       for i, f in enumerate(study.population.files)}
+                field = (f"population.files.{own[missing[0]]}.mass_kg" if missing[0] in own
+                         else f"requirements.{q}.torque_nm_per_kg")
+                raise InputError(source, field, f"{req.gait} wearer {missing[0]} has no body mass, which "
+                                                f"requirements.{q} (torque_nm_per_kg) needs; give mass_kg"
+                                                + (f" ({len(missing)} wearers lack one)" if len(missing) > 1 else ""))
         pct = 100.0 * np.asarray(gaits[req.gait].phase)
         lo, hi = req.phase_percent
         if not np.any((pct >= lo) & (pct <= hi)):

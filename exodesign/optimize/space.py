@@ -91,8 +91,13 @@ class DesignSpaceMap:
             if step is not None:  # a grid through the base value, inside the bounds
                 # ends rounded to 1e-12 m, so that optuna (which checks (high − low) % step in decimal)
                 # keeps the upper end instead of dropping it for a float rounding error
-                lo_abs = round(value + np.ceil((lo_abs - value) / step - 1e-9) * step, 12)
-                hi_abs = round(lo_abs + np.floor((hi_abs - lo_abs) / step + 1e-9) * step, 12)
+                lo_g = round(value + np.ceil((lo_abs - value) / step - 1e-9) * step, 12)
+                hi_g = round(lo_g + np.floor((hi_abs - lo_g) / step + 1e-9) * step, 12)
+                if hi_g <= lo_g:
+                    raise ValueError(f"design_space: {MUSCLE_NAMES[i]}.{_point_label(m, k)}.{c}: step_m {step:g} m "
+                                     f"leaves one value in its range {lo_abs:g}–{hi_abs:g} m (a step smaller than "
+                                     "the range searches a grid)")
+                lo_abs, hi_abs = lo_g, hi_g
             variables.append(Variable(f"{MUSCLE_NAMES[i]}.{_point_label(m, k)}.{c}", i, k, c,
                                       float(lo_abs), float(hi_abs), value, followers, step))
         self.variables = variables
