@@ -114,8 +114,10 @@ def cli():
 @click.option("--duration-s", type=float, default=None, help="With --data: cycle duration of phase-based files [s].")
 @click.option("--speed-mps", type=float, default=None,
               help="With --data: walking/running speed [m/s] (cycle duration estimated from it).")
+@click.option("--no-shape-check", is_flag=True,
+              help="With --data: accept joint curves unlike the shipped population's (genuinely unusual gait).")
 def evaluate(design_file, gait, subjects, population, out, fmt, no_figures, overwrite, strict, data_files,
-             height_m, mass_kg, subject_id, knee_sign, source_model, grf, duration_s, speed_mps):
+             height_m, mass_kg, subject_id, knee_sign, source_model, grf, duration_s, speed_mps, no_shape_check):
     """Muscle lengths, length changes and velocities of a design over gait cycles, and whether it fits
     each wearer.
 
@@ -136,7 +138,7 @@ def evaluate(design_file, gait, subjects, population, out, fmt, no_figures, over
 
         if data_files:
             gaitsets = _user_gaitsets(data_files, gait, height_m, mass_kg, subject_id, knee_sign, source_model,
-                                      grf, duration_s, speed_mps)
+                                      grf, duration_s, speed_mps, shape_check=not no_shape_check)
             result = evaluate_design(design, gaitsets)
             formats = ("parquet", "csv") if fmt == "both" else (fmt,)
             params = click.get_current_context().params
@@ -144,6 +146,7 @@ def evaluate(design_file, gait, subjects, population, out, fmt, no_figures, over
             extra += [a for opt, v in (("--mass-kg", mass_kg), ("--subject-id", subject_id), ("--knee-sign", knee_sign),
                                        ("--model", source_model), ("--grf", grf), ("--duration-s", duration_s),
                                        ("--speed-mps", speed_mps)) if v is not None for a in (opt, str(v))]
+            extra += ["--no-shape-check"] if no_shape_check else []
             cmd = _command_line(params) + " " + " ".join(shlex.quote(a) for a in extra)
             write_evaluation(result, out, formats=formats, make_figures=not no_figures, overwrite=overwrite,
                              command=cmd)
@@ -177,7 +180,8 @@ def evaluate(design_file, gait, subjects, population, out, fmt, no_figures, over
     _print_worst(result, out, strict)
 
 
-def _user_gaitsets(files, gait, height_m, mass_kg, subject_id, knee_sign, model, grf, duration_s, speed_mps):
+def _user_gaitsets(files, gait, height_m, mass_kg, subject_id, knee_sign, model, grf, duration_s, speed_mps,
+                   shape_check=True):
     from .gait import load_gait_files
 
     if gait == "both":
@@ -185,7 +189,8 @@ def _user_gaitsets(files, gait, height_m, mass_kg, subject_id, knee_sign, model,
     if height_m is None:
         _fail("--height-m: required with --data (the subject's body height in metres)")
     kw = dict(gait=gait, height_m=height_m, subject_id=subject_id, knee_sign=knee_sign, model=model,
-              duration_s=duration_s, speed_mps=speed_mps, grf=None if grf is None else str(grf))
+              duration_s=duration_s, speed_mps=speed_mps, grf=None if grf is None else str(grf),
+              shape_check=shape_check)
     if mass_kg is not None:
         kw["mass_kg"] = mass_kg
     try:

@@ -80,6 +80,8 @@ class GaitFile(_Strict):
                                                       "study file): time-based files are cut at its heel strikes")
     events_s: list[float] | None = Field(default=None, min_length=2,
                                          description="heel-strike times [s] that cut time-based files into cycles")
+    shape_check: bool = Field(default=True, description="compare each joint's cycle with the shipped population's "
+                                                        "(inverted signs, swapped columns); false for unusual gait")
 
 
 class PopulationSpec(_Strict):

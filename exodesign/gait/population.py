@@ -430,7 +430,7 @@ def load_gait_files(paths, *, gait: str, height_m: float, subject_id: str | None
                     events=None, grf=None, grf_column: str | None = None,
                     threshold_n: float = 20.0, knee_sign: str | None = None,
                     model: str | None = None, in_degrees: bool | None = None,
-                    units: str | None = None, n_samples: int = 101) -> GaitSet:
+                    units: str | None = None, n_samples: int = 101, shape_check: bool = True) -> GaitSet:
     """A GaitSet of one subject from the user's files (all ``paths`` are that subject's).
 
     Each file is a CSV (:func:`~exodesign.gait.csv_io.read_angle_csv`) or an OpenSim
@@ -445,7 +445,9 @@ def load_gait_files(paths, *, gait: str, height_m: float, subject_id: str | None
       (:data:`STRIDE_DURATION_S`); durations from the time column ("time_column"), so
       ``duration_s`` is refused there.
 
-    ``mass_kg`` [kg], ``duration_s`` [s] and ``speed_mps`` [m/s] are checked for plausibility.
+    ``mass_kg`` [kg], ``duration_s`` [s] and ``speed_mps`` [m/s] are checked for plausibility; each
+    joint's mean cycle is compared with the shipped population's (:mod:`exodesign.gait.shape`:
+    inverted signs, swapped columns) unless ``shape_check`` is False.
     The subject is marked adult unless ``age`` < 18 is given.
     """
     if isinstance(paths, (str, Path)):
@@ -530,6 +532,11 @@ def load_gait_files(paths, *, gait: str, height_m: float, subject_id: str | None
         sources.append([str(p)] * len(cut.duration_s))
     a = np.concatenate(angles)
     k = a.shape[0]
+    if shape_check:
+        from .shape import check_joint_shapes
+
+        label = str(paths[0]) if len(paths) == 1 else f"{paths[0]} (+{len(paths) - 1} files)"
+        check_joint_shapes(label, a, gait, columns=getattr(series, "columns", None))
     cycles = Cycles(angles=a, duration_s=np.concatenate(durs), duration_source=np.concatenate(dsrc),
                     subject_index=np.zeros(k, dtype=np.int64), side=np.full(k, side),
                     speed_mps=np.full(k, np.nan if speed_mps is None else float(speed_mps)),

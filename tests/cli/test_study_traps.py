@@ -99,9 +99,11 @@ def test_a_per_kg_requirement_names_the_wearer_without_a_mass(tmp_path):
     rows = ["phase,hip_flexion_deg,knee_flexion_deg,ankle_dorsiflexion_deg"]
     import numpy as np
 
-    for k, ph in enumerate(np.linspace(0, 100, 101)):
-        t = 2 * np.pi * ph / 100
-        rows.append(f"{ph:.6g},{20 * np.cos(t):.6g},{30 - 30 * np.cos(t):.6g},{5 * np.sin(t):.6g}")
+    from exodesign.gait.shape import reference_cycle
+
+    ref = np.degrees(reference_cycle("walking", 101))          # a plausible walking cycle
+    for ph, (h, k, a) in zip(np.linspace(0, 100, 101), ref):
+        rows.append(f"{ph:.6g},{h:.6g},{k:.6g},{a:.6g}")
     csv.write_text("\n".join(rows) + "\n")
     d = yaml.safe_load((STUDIES / "walking_only.yaml").read_text())
     d["population"] = {"name": "none", "files": [{"paths": [str(csv)], "gait": "walking", "height_m": 1.75,

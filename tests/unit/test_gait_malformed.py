@@ -12,7 +12,7 @@ N = 101
 TAU = np.linspace(0.0, 1.0, N)
 T_S = 1.1 * TAU
 HIP = 10 + 22 * np.cos(2 * np.pi * TAU)                       # deg
-KNEE = 32 - 30 * np.cos(2 * np.pi * (TAU - 0.72))
+KNEE = 32 + 30 * np.cos(2 * np.pi * (TAU - 0.72))           # flexion peak at 72 % (swing)
 ANK = 3 + 9 * np.sin(2 * np.pi * TAU)
 
 

@@ -1,0 +1,71 @@
+"""Does a user's gait cycle look like the joint it claims to be? Signs and column order checked.
+
+The knee's sign convention is checked on its range (:func:`exodesign.gait.validate.check_knee_sign`);
+hip and ankle curves cross zero, so a flipped sign (extension or plantar flexion positive) or two
+joint columns swapped pass every range check and give muscle lengths that are silently wrong. Each
+joint's mean cycle is compared with the mean cycle of the shipped default population for that gait
+(Pearson correlation over the cycle, heel strike to heel strike): over the 98 adults of the
+default population the smallest own-joint correlation is 0.75 (ankle; hip ≥ 0.91, knee ≥ 0.90),
+with the 16 Lencioni children added 0.65 (ankle).
+A joint correlating below :data:`MIN_CORRELATION` is refused, with the likely cause: its negative
+matches (sign inverted), or another joint's curve matches better (columns swapped). Genuinely
+unusual gait (pathology, an orthosis) passes with ``shape_check=False``.
+"""
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+
+from ..errors import GaitDataError
+
+#: Smallest correlation of a joint's mean cycle with the shipped population's mean cycle [-].
+MIN_CORRELATION = 0.3
+JOINT_NAMES = ("hip_flexion", "knee_flexion", "ankle_dorsiflexion")
+SIGN_HINT = {"hip_flexion": "extension positive?", "knee_flexion": "extension positive? (knee_sign / model)",
+             "ankle_dorsiflexion": "plantar flexion positive?"}
+
+
+@lru_cache(maxsize=4)
+def reference_cycle(gait: str, n_samples: int) -> np.ndarray:
+    """Mean joint angles [T, 3] rad of the shipped default population's ``gait`` cycles."""
+    from .population import load_population
+
+    return np.asarray(load_population("default", n_samples=n_samples).gait(gait).angles).mean(axis=0)
+
+
+def _corr(a, b) -> float:
+    a = a - a.mean()
+    b = b - b.mean()
+    den = np.sqrt((a * a).sum() * (b * b).sum())
+    return float((a * b).sum() / den) if den > 0 else 0.0
+
+
+def shape_correlations(angles, gait: str) -> np.ndarray:
+    """C [3, 3]: correlation of the mean cycle's joint j (angles [C, T, 3] rad) with the shipped
+    population's joint k."""
+    mean = np.asarray(angles, dtype=np.float64).reshape(-1, *np.shape(angles)[-2:]).mean(axis=0)
+    ref = reference_cycle(gait, mean.shape[0])
+    return np.array([[_corr(mean[:, j], ref[:, k]) for k in range(3)] for j in range(3)])
+
+
+def check_joint_shapes(source: str, angles, gait: str, columns=None) -> None:
+    """Raise :class:`GaitDataError` naming the column when a joint does not look like itself."""
+    C = shape_correlations(angles, gait)
+    names = list(columns) if columns is not None else list(JOINT_NAMES)
+    for j, joint in enumerate(JOINT_NAMES):
+        own = C[j, j]
+        if own >= MIN_CORRELATION:
+            continue
+        others = [k for k in range(3) if k != j]
+        k = max(others, key=lambda k: C[j, k])
+        if -own >= 0.5:
+            why = f"its sign looks inverted ({SIGN_HINT[joint]})"
+        elif C[j, k] >= 0.5 and C[k, j] >= 0.5 - 1e-12 or C[j, k] >= own + 0.4:
+            why = f"it looks like {JOINT_NAMES[k]} (correlation {C[j, k]:.2f}): columns swapped?"
+        else:
+            why = "it does not look like a joint angle of this gait"
+        raise GaitDataError(source, names[j], f"the mean {gait} cycle correlates {own:.2f} with the shipped "
+                                              f"population's {joint} (at least {MIN_CORRELATION:g} expected; "
+                                              f"shipped wearers ≥ 0.65): {why}; if the gait is really this "
+                                              "unusual, turn the check off (--no-shape-check, shape_check: false)")
