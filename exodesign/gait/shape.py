@@ -59,9 +59,12 @@ def check_joint_shapes(source: str, angles, gait: str, columns=None) -> None:
             continue
         others = [k for k in range(3) if k != j]
         k = max(others, key=lambda k: C[j, k])
-        if -own >= 0.5:
+        if C[j, k] >= 0.5 and C[k, j] >= 0.5:
+            why = (f"it looks like {JOINT_NAMES[k]} (correlation {C[j, k]:.2f}) and column {names[k]} like "
+                   f"{joint} ({C[k, j]:.2f}): columns swapped?")
+        elif -own >= 0.5:
             why = f"its sign looks inverted ({SIGN_HINT[joint]})"
-        elif C[j, k] >= 0.5 and C[k, j] >= 0.5 - 1e-12 or C[j, k] >= own + 0.4:
+        elif C[j, k] >= own + 0.4:
             why = f"it looks like {JOINT_NAMES[k]} (correlation {C[j, k]:.2f}): columns swapped?"
         else:
             why = "it does not look like a joint angle of this gait"

@@ -57,7 +57,7 @@ def test_the_real_file_passes():
 @pytest.mark.parametrize("edit, column, cause", [
     (_negate("hip_flexion_r"), "hip_flexion_r", "sign looks inverted (extension positive?)"),
     (_negate("ankle_angle_r"), "ankle_angle_r", "sign looks inverted (plantar flexion positive?)"),
-    (_swap("hip_flexion_r", "ankle_angle_r"), "hip_flexion_r", "correlates"),
+    (_swap("hip_flexion_r", "ankle_angle_r"), "hip_flexion_r", "columns swapped?"),
 ])
 def test_inverted_or_swapped_joints_are_refused(tmp_path, edit, column, cause):
     path = _edited(tmp_path, edit)
