@@ -1,6 +1,8 @@
-"""Output paths: whether a folder or file can be made where the user asked."""
+"""Paths a user gives: whether a folder or file can be made there, and reading a user's file."""
 from __future__ import annotations
 
+import os
+import stat
 from pathlib import Path
 
 from .errors import InputError
@@ -29,3 +31,35 @@ def require_file_path(path, field: str = "--out") -> None:
     p = file_in_the_way(Path(path).parent)
     if p is not None:
         raise InputError(str(path), field, f"{p} is a file, not a folder")
+
+
+def read_user_text(path, what: str = "file", max_bytes: int = 4 * 1024 * 1024) -> str:
+    """The text of a user's file: a regular file (no device, FIFO or socket: they would hang or
+    never end) of at most ``max_bytes``, UTF-8 without NUL bytes; :class:`InputError` otherwise."""
+    path = Path(path)
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        raise InputError(str(path), None, "file not found") from None
+    except OSError as e:                  # a symlink loop, a name too long, no permission
+        raise InputError(str(path), None, f"cannot read ({e.strerror or type(e).__name__})") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise InputError(str(path), None, f"is a folder, not a {what}")
+    if not stat.S_ISREG(st.st_mode):
+        raise InputError(str(path), None, f"is not a regular file (a device, FIFO or socket): not a {what}")
+    if st.st_size > max_bytes:
+        raise InputError(str(path), None, f"is {st.st_size / 1e6:.1f} MB; a {what} is at most "
+                                          f"{max_bytes / 1e6:.0f} MB")
+    try:
+        with open(path, "rb") as f:
+            raw = f.read(max_bytes + 1)
+    except OSError as e:
+        raise InputError(str(path), None, f"cannot read ({e.strerror or type(e).__name__})") from None
+    if len(raw) > max_bytes:
+        raise InputError(str(path), None, f"is larger than {max_bytes / 1e6:.0f} MB; a {what} is not")
+    if b"\x00" in raw:
+        raise InputError(str(path), None, f"holds NUL bytes: a binary file, not a {what}")
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        raise InputError(str(path), None, f"is not UTF-8 text (byte {e.start})") from None

@@ -10,13 +10,10 @@ Every error is an :class:`~exodesign.errors.InputError` naming the file and, whe
 """
 from __future__ import annotations
 
-import os
-import stat
-from pathlib import Path
-
 import yaml
 
 from .errors import InputError
+from .paths import read_user_text
 
 #: Largest YAML file read [bytes].
 MAX_BYTES = 4 * 1024 * 1024
@@ -44,40 +41,9 @@ def _construct_mapping(loader, node, deep=False):
 _UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
 
 
-def read_text(path, what: str = "file", max_bytes: int = MAX_BYTES) -> str:
-    """The text of a regular file of at most ``max_bytes`` (UTF-8; CR, LF and CRLF line ends)."""
-    path = Path(path)
-    try:
-        st = os.stat(path)
-    except FileNotFoundError:
-        raise InputError(str(path), None, "file not found") from None
-    except OSError as e:                  # a symlink loop, a name too long, no permission
-        raise InputError(str(path), None, f"cannot read ({e.strerror or type(e).__name__})") from None
-    if stat.S_ISDIR(st.st_mode):
-        raise InputError(str(path), None, f"is a folder, not a {what}")
-    if not stat.S_ISREG(st.st_mode):
-        raise InputError(str(path), None, f"is not a regular file (a device, FIFO or socket): not a {what}")
-    if st.st_size > max_bytes:
-        raise InputError(str(path), None, f"is {st.st_size / 1e6:.1f} MB; a {what} is at most "
-                                          f"{max_bytes / 1e6:.0f} MB")
-    try:
-        with open(path, "rb") as f:
-            raw = f.read(max_bytes + 1)
-    except OSError as e:
-        raise InputError(str(path), None, f"cannot read ({e.strerror or type(e).__name__})") from None
-    if len(raw) > max_bytes:
-        raise InputError(str(path), None, f"is larger than {max_bytes / 1e6:.0f} MB; a {what} is not")
-    if b"\x00" in raw:
-        raise InputError(str(path), None, f"holds NUL bytes: a binary file, not a {what}")
-    try:
-        return raw.decode("utf-8-sig")
-    except UnicodeDecodeError as e:
-        raise InputError(str(path), None, f"is not UTF-8 text (byte {e.start})") from None
-
-
 def load_yaml(path, what: str = "file"):
     """Parse a user's YAML file (see the module docstring); returns the data."""
-    text = read_text(path, what)
+    text = read_user_text(path, what, MAX_BYTES)
     return parse_yaml(text, str(path))
 
 

@@ -62,13 +62,9 @@ def read_angle_csv(path, *, units: str | None = None, side: str = "?",
     src = str(path)
     if units is not None and units not in UNITS:
         raise GaitDataError(src, None, f"units must be 'deg' or 'rad', not {units!r}")
-    try:
-        with open(path, encoding="utf-8-sig", newline="") as f:
-            text = f.read()
-    except UnicodeDecodeError:
-        raise GaitDataError(src, None, "not a text file (cannot decode as UTF-8)") from None
-    except OSError as e:
-        raise GaitDataError(src, None, f"cannot read: {e.strerror or e}") from None
+    from .opensim_io import read_record_text
+
+    text = read_record_text(path)
     if not text.strip():
         raise GaitDataError(src, None, "empty file")
     first = text.splitlines()[0]
@@ -86,14 +82,19 @@ def read_angle_csv(path, *, units: str | None = None, side: str = "?",
     acols = [_angle_column(src, labels, a, units) for a in ANGLE_NAMES]
 
     rows = []
-    for ln, row in enumerate(csv.reader(io.StringIO(text), delimiter=sep), start=1):
-        if ln == 1 or not any(c.strip() for c in row):
-            continue
-        if len(row) != len(labels):
-            field = labels[len(row)] if len(row) < len(labels) else None
-            raise GaitDataError(src, field, f"line {ln}: {len(row)} cells, expected "
-                                            f"{len(labels)} (one per column name)")
-        rows.append(row)
+    reader = csv.reader(io.StringIO(text), delimiter=sep)
+    ln = 1
+    try:
+        for ln, row in enumerate(reader, start=1):
+            if ln == 1 or not any(c.strip() for c in row):
+                continue
+            if len(row) != len(labels):
+                field = labels[len(row)] if len(row) < len(labels) else None
+                raise GaitDataError(src, field, f"line {ln}: {len(row)} cells, expected "
+                                                f"{len(labels)} (one per column name)")
+            rows.append(row)
+    except csv.Error as e:          # a cell longer than the csv module's limit, a NUL byte, …
+        raise GaitDataError(src, None, f"line {reader.line_num}: not a CSV row ({e})") from None
     check_not_empty(src, len(rows))
     df = pd.DataFrame(rows, columns=labels, dtype=str)
     used = [tcol] + [c for c, _ in acols]

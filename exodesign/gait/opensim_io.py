@@ -127,14 +127,26 @@ def _parse_in_degrees(path, value: str | None) -> bool | None:
     raise GaitDataError(path, "inDegrees", f"unreadable value {value!r} (expected yes/no)")
 
 
-def _read_lines(path) -> list[str]:
+#: Largest gait or IMU text file read [bytes] (a 10-minute 150 Hz record with 40 columns is ≈ 45 MB).
+MAX_RECORD_BYTES = 512 * 1024 * 1024
+
+
+def read_record_text(path) -> str:
+    """A gait record's text: a regular UTF-8 file of at most :data:`MAX_RECORD_BYTES`
+    (:func:`exodesign.paths.read_user_text`); :class:`GaitDataError` naming the file otherwise."""
+    from ..errors import InputError
+    from ..paths import read_user_text
+
     try:
-        with open(path, encoding="utf-8-sig") as f:
-            return f.read().splitlines()
-    except UnicodeDecodeError:
-        raise GaitDataError(path, None, "not a text file (cannot decode as UTF-8)") from None
-    except OSError as e:
-        raise GaitDataError(path, None, f"cannot read: {e.strerror or e}") from None
+        return read_user_text(path, "gait record", MAX_RECORD_BYTES)
+    except GaitDataError:
+        raise
+    except InputError as e:
+        raise GaitDataError(e.source, e.field, e.problem) from None
+
+
+def _read_lines(path) -> list[str]:
+    return read_record_text(path).splitlines()
 
 
 def _to_float(path, rows, labels, line_numbers) -> np.ndarray:

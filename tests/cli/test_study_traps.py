@@ -115,3 +115,25 @@ def test_a_per_kg_requirement_names_the_wearer_without_a_mass(tmp_path):
     path.write_text(yaml.safe_dump(d))
     r = run_cli("validate", path)
     assert_one_line_error(r, "s.yaml", "population.files.0.mass_kg", "no body mass", "give mass_kg")
+
+
+@pytest.mark.parametrize("kind", ["fifo", "dev_zero", "folder", "binary", "long_cell", "latin1"])
+def test_gait_files_that_cannot_be_records_are_refused(tmp_path, kind):
+    path = tmp_path / "me.csv"
+    head = "time,hip_flexion_deg,knee_flexion_deg,ankle_dorsiflexion_deg\n"
+    if kind == "fifo":
+        os.mkfifo(path)
+    elif kind == "dev_zero":
+        path.symlink_to("/dev/zero")
+    elif kind == "folder":
+        path.mkdir()
+    elif kind == "binary":
+        path.write_bytes(head.encode() + b"0,1,2\x00,3\n")
+    elif kind == "long_cell":
+        path.write_text(head + "0," + "9" * 200_000 + ",1,2\n")
+    elif kind == "latin1":
+        path.write_bytes(head.encode() + "0,1,2,3 \u00b0\n".encode("latin-1"))
+    r = run_cli("evaluate", "--data", path, "--gait", "walking", "--height-m", "1.7", "--out", tmp_path / "o",
+                timeout=60)
+    assert_one_line_error(r, "me.csv")
+    assert not (tmp_path / "o").exists()
