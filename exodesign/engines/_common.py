@@ -6,6 +6,7 @@ Everything here is plain numpy (no engine import). Points are in the model's 2-D
 """
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 
 import numpy as np
@@ -57,6 +58,14 @@ class LegGeometry:
     rest_length: np.ndarray
     diameter: np.ndarray
     sizes: tuple
+
+
+def model_name(design: Design, height: float, name: str | None = None) -> str:
+    """A model name both engines accept: ``exo_<design>_<height in mm>`` (or ``name``), every
+    character but letters, digits, ``_``, ``.`` and ``-`` replaced by ``_`` (OpenSim aborts on a
+    space or ``/`` in a component name)."""
+    raw = name or f"exo_{design.name}_{round(float(height) * 1000)}mm"
+    return re.sub(r"[^A-Za-z0-9_.-]", "_", raw) or "exo"
 
 
 def leg_geometry(design: Design, height: float) -> LegGeometry:

@@ -39,7 +39,7 @@ import numpy as np
 
 from ..geometry import MUSCLE_JOINT, MUSCLE_NAMES, Design
 from . import require
-from ._common import BODY_NAMES, as_angles, body_inertia, leg_geometry
+from ._common import BODY_NAMES, as_angles, body_inertia, leg_geometry, model_name
 
 JOINT_NAMES = ("hip", "knee", "ankle")
 #: Hinge axes giving qpos = (θh, θk, θa).
@@ -82,7 +82,7 @@ def build_mjcf(design: Design, height: float, *, timestep: float = 0.001,
     geo = leg_geometry(design, height)
     p_max = np.broadcast_to(np.asarray(max_pressure, dtype=float), (6,))
     tilt = geo.pelvic_tilt
-    name = name or f"exo_{design.name}_{round(geo.height * 1000)}mm"
+    name = model_name(design, geo.height, name)
     sites: dict[str, list[str]] = {seg: [] for seg in BODY_NAMES}
     for path in geo.paths:
         for pt in path:

@@ -44,7 +44,7 @@ import numpy as np
 
 from ..geometry import MUSCLE_JOINT, MUSCLE_NAMES, Design
 from . import require
-from ._common import BODY_NAMES, as_angles, body_inertia, leg_geometry, mckibben_parameters
+from ._common import BODY_NAMES, as_angles, body_inertia, leg_geometry, mckibben_parameters, model_name
 
 #: Coordinate names per knee convention, in joint order (hip, knee, ankle).
 COORDINATE_NAMES = {
@@ -117,7 +117,7 @@ def build_opensim_model(design: Design, height: float, *, knee: str = "flexion",
         raise ValueError(f"actuator must be 'mckibben' or 'path', got {actuator!r}")
     geo = leg_geometry(design, height)
     model = osim.Model()
-    model.setName(name or f"exo_{design.name}_{round(geo.height * 1000)}mm")
+    model.setName(model_name(design, geo.height, name))
     model.set_gravity(osim.Vec3(0.0, -9.80665, 0.0))
     V = osim.Vec3
 
