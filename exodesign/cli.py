@@ -260,7 +260,8 @@ def _load_study(path):
 def validate(study_file, schema_out):
     """Check a study file (schema, design space, population) without running it."""
     try:
-        study, _, problem = _load_study(study_file)
+        study, folder, problem = _load_study(study_file)
+        _check_output_and_storage(study, folder, study_file)     # what optimize checks before it starts
     except ExodesignError as e:
         _fail(str(e))
     if schema_out is not None:
@@ -269,11 +270,36 @@ def validate(study_file, schema_out):
         write_json_schema(schema_out)
         click.echo(f"wrote {schema_out}")
     subjects = ", ".join(f"{g} {gd.prepared.n_subjects}" for g, gd in problem.gaits.items())
+    if problem.holdout:
+        subjects += " (held out: " + ", ".join(f"{g} {gs.n_subjects}" for g, gs in problem.holdout.items()) + ")"
+    if problem.fit_draws is not None:
+        subjects += f"; {problem.fit_draws.n_draws} fit draws"
     click.echo(f"{study_file}: valid study {study.name!r}: {problem.space.n_variables} variables"
                f"{' + ' + str(len(problem.space.size_choices)) + ' sizes' if problem.space.size_choices else ''}; "
                f"subjects: {subjects}; objectives: {', '.join(problem.objective_names)}; "
                f"{len(problem.constraint_names)} constraints; {study.optimizer.algorithm}, "
                f"{study.optimizer.trials} trials")
+
+
+def _check_output_and_storage(study, folder: Path, study_file) -> None:
+    """The study's ``output`` folder may take a run of it, and its ``storage`` is a storage URL."""
+    from .optimize.run_folder import check_run_folder
+
+    run_dir = _run_dir(study, folder, None)
+    require_folder_path(run_dir, field="output")
+    check_run_folder(run_dir, study.name, resume=True, field="output")
+    url = study.storage
+    if url is not None and not url.startswith("journal:"):
+        try:
+            from sqlalchemy.engine import make_url
+
+            make_url(url)
+        except Exception as e:  # noqa: BLE001 — sqlalchemy's ArgumentError and friends
+            from .optimize.storage import shown_url
+
+            raise InputError(str(study_file), "storage", f"not a storage URL ({shown_url(url)}: "
+                                                        f"{type(e).__name__}); e.g. postgresql://user@host/db "
+                                                        "or journal:<path>") from None
 
 
 def _run_dir(study, folder: Path, out):

@@ -137,3 +137,22 @@ def test_gait_files_that_cannot_be_records_are_refused(tmp_path, kind):
                 timeout=60)
     assert_one_line_error(r, "me.csv")
     assert not (tmp_path / "o").exists()
+
+
+def test_validate_checks_the_output_folder_and_the_storage(tmp_path):
+    s = tmp_path / "s"
+    s.mkdir()
+    (s / "mine.txt").write_text("mine")
+    d = yaml.safe_load((STUDIES / "walking_only.yaml").read_text())
+    d["output"] = "."
+    path = s / "s.yaml"
+    path.write_text(yaml.safe_dump(d))
+    assert_one_line_error(run_cli("validate", path), "output", "not an exodesign run")
+    d["output"] = "runs/x"
+    d["storage"] = "not a url at all"
+    path.write_text(yaml.safe_dump(d))
+    assert_one_line_error(run_cli("validate", path), "storage", "not a storage URL")
+    d["storage"] = "postgresql://ana:hunter2@db.example/exo"
+    path.write_text(yaml.safe_dump(d))
+    r = run_cli("validate", path)
+    assert r.returncode == 0 and "hunter2" not in r.stdout + r.stderr, r.stderr
