@@ -58,7 +58,7 @@ def read_user_text(path, what: str = "file", max_bytes: int = 4 * 1024 * 1024) -
     if len(raw) > max_bytes:
         raise InputError(str(path), None, f"is larger than {max_bytes / 1e6:.0f} MB; a {what} is not")
     if b"\x00" in raw:
-        raise InputError(str(path), None, f"holds NUL bytes: a binary file, not a {what}")
+        raise InputError(str(path), None, f"holds NUL bytes: not UTF-8 text (binary, or UTF-16), not a {what}")
     try:
         return raw.decode("utf-8-sig")
     except UnicodeDecodeError as e:
