@@ -68,7 +68,7 @@ def test_nothing_feasible_exits_3_with_a_least_infeasible_report(tmp_path):
     study = yaml.safe_load(DEFAULT.read_text())
     study["name"] = "impossible"
     study["requirements"] = [{"action": "knee_extension", "gait": "walking", "phase_percent": [0, 100],
-                              "torque_nm_per_kg": 50.0}]
+                              "torque_nm_per_kg": 15.0}]
     study["optimizer"]["trials"] = 200
     path = tmp_path / "impossible.yaml"
     path.write_text(yaml.safe_dump(study))

@@ -139,7 +139,7 @@ def test_report_from_run_dir_rewrites(run, tmp_path):
 
 
 def test_nothing_feasible_writes_least_infeasible_report(tmp_path):
-    study = make_study(requirements=[{"action": "knee_flexion", "gait": "walking", "torque_nm": 5000.0}])
+    study = make_study(requirements=[{"action": "knee_flexion", "gait": "walking", "torque_nm": 1500.0}])
     problem = make_problem(study)
     folder = tmp_path / "run"
     folder.mkdir()
