@@ -18,7 +18,7 @@ import click
 
 from . import __version__
 from .errors import ExodesignError, InputError
-from .paths import require_file_path, require_folder_path
+from .paths import make_folder, require_file_path, require_folder_path
 
 EXIT_OK, EXIT_INTERNAL, EXIT_INVALID, EXIT_INFEASIBLE, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 #: Shipped populations (``exodesign.gait.population.POPULATIONS``; kept literal so that
@@ -373,7 +373,7 @@ def optimize(study_file, out, resume, overwrite, seed, trials, storage_url, work
             study = study.model_copy(update={"optimizer": study.optimizer.model_copy(update=overrides)})
         if overrides or not (run_dir / "study.resolved.yaml").exists():
             # first: a run killed before it ends can still be reported (exodesign report)
-            run_dir.mkdir(parents=True, exist_ok=True)
+            make_folder(run_dir, "--out" if out is not None or not study.output else "output")
             write_resolved_study(run_dir, study, study_file)
         n_workers = workers_mode(run_dir, url, workers, resume)
         try:

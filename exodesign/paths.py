@@ -63,3 +63,12 @@ def read_user_text(path, what: str = "file", max_bytes: int = 4 * 1024 * 1024) -
         return raw.decode("utf-8-sig")
     except UnicodeDecodeError as e:
         raise InputError(str(path), None, f"is not UTF-8 text (byte {e.start})") from None
+
+
+def make_folder(path, field: str = "--out") -> None:
+    """Create a result folder (and its parents), or raise one InputError naming it and ``field``
+    (no such place, a read-only or pseudo file system such as ``/proc``, no permission, disk full)."""
+    try:
+        Path(path).mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise InputError(str(path), field, f"cannot create the folder ({e.strerror or type(e).__name__})") from None

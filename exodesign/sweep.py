@@ -452,7 +452,9 @@ def run_sweep(study_path, heights, out=None, *, trials: int | None = None, desig
                    + (f" --trials {trials}" if trials is not None else "") + (f" --mode {mode}" if mode != "rescale" else "")
                    + (f" --mass {mass}" if mass != "keep" else "") + (f" --seed {seed}" if seed is not None else ""))
     problem = build_problem(study, folder, source)
-    out.mkdir(parents=True, exist_ok=True)
+    from .paths import make_folder
+
+    make_folder(out)
     t_setup = time.perf_counter() - t_start
 
     gaits = {g: gd.gaitset for g, gd in problem.gaits.items()}

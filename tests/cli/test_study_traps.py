@@ -156,3 +156,17 @@ def test_validate_checks_the_output_folder_and_the_storage(tmp_path):
     path.write_text(yaml.safe_dump(d))
     r = run_cli("validate", path)
     assert r.returncode == 0 and "hunter2" not in r.stdout + r.stderr, r.stderr
+
+
+def test_deeply_nested_yaml_is_one_line(tmp_path):
+    path = tmp_path / "s.yaml"
+    path.write_text("name: x\nformat: exodesign-study/1\ndesign_space: " + "[" * 100_000 + "]" * 100_000 + "\n")
+    assert_one_line_error(run_cli("validate", path, timeout=120), "s.yaml", "nested too deeply")
+
+
+@pytest.mark.parametrize("command", ["optimize", "sweep"])
+def test_an_output_folder_that_cannot_be_made_is_one_line(tmp_path, command):
+    out = "/proc/exodesign-cannot-be-here"
+    args = [command, STUDIES / "walking_only.yaml", "--trials", "10", "--out", out]
+    r = run_cli(*(args + (["--heights", "170"] if command == "sweep" else [])))
+    assert_one_line_error(r, out, "--out", "cannot create the folder")
