@@ -101,6 +101,9 @@ def check_declared_units(source, values, labels, in_degrees: bool) -> None:
     max |value| > 2π → degrees?
     """
     values = np.asarray(values, dtype=np.float64)
+    # a record too short to be a cycle says so first (its few values say nothing about the unit)
+    if values.shape[0]:
+        check_n_samples(source, values.shape[0], None, MIN_SAMPLES_PER_CYCLE, "samples")
     peak = np.nanmax(np.abs(values), axis=0) if values.size else np.zeros(len(labels))
     for label, p in zip(labels, np.atleast_1d(peak)):
         if in_degrees and p < RADIANS_AS_DEGREES_MAX:

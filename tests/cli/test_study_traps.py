@@ -170,3 +170,12 @@ def test_an_output_folder_that_cannot_be_made_is_one_line(tmp_path, command):
     args = [command, STUDIES / "walking_only.yaml", "--trials", "10", "--out", out]
     r = run_cli(*(args + (["--heights", "170"] if command == "sweep" else [])))
     assert_one_line_error(r, out, "--out", "cannot create the folder")
+
+
+@pytest.mark.parametrize("n_rows", [1, 2])
+def test_a_record_of_one_or_two_samples_is_too_short_not_radians(tmp_path, n_rows):
+    path = tmp_path / "me.csv"
+    path.write_text("time,hip_flexion_deg,knee_flexion_deg,ankle_dorsiflexion_deg\n"
+                    + "".join(f"{0.01 * k},10,5,2\n" for k in range(n_rows)))
+    r = run_cli("evaluate", "--data", path, "--gait", "walking", "--height-m", "1.7", "--out", tmp_path / "o")
+    assert_one_line_error(r, "me.csv", f"too few samples: {n_rows} < 20")
