@@ -551,6 +551,10 @@ def _boundary(problem_u, x, si, names) -> tuple:
         elif fam == "moment_arm":
             details.append(f"{c}: smallest moment arm {1000 * (problem_u.min_moment_arm - ev.G[0, k]):.2f} mm "
                            f"< {1000 * problem_u.min_moment_arm:.1f} mm")
+        elif fam == "robust":
+            need = problem_u.study.robustness.share
+            details.append(f"{c}: the least-served wearer keeps the limits in {100 * (need - ev.G[0, k]):.1f} % of "
+                           f"the fit draws (required {100 * need:g} %)")
         else:
             details.append(f"{c}: capacity {100 * (1 - ev.G[0, k]):.1f} % of the requirement")
     return tuple(fails), "; ".join(details)
