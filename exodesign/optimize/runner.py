@@ -39,7 +39,8 @@ that change no result (tested: identical trials to the stock samplers):
   (quadratic) — the subclass caches the list per generation, in the order optuna's cached path
   returns it;
 * ``Study.tell`` deep-copies the finished trial it returns — the runner calls optuna's internal
-  ``_tell_with_warning`` (falls back to ``Study.tell`` if that moves).
+  ``_tell_with_warning`` through :func:`exodesign.optimize.storage.tell`, the one module that uses
+  optuna's private names (falls back to ``Study.tell`` if that moves).
 
 Parameters are suggested with ``trial.suggest_float(name, low, high, step)`` (variables, metres;
 ``step`` None unless the study asks for a grid) and
@@ -66,12 +67,8 @@ from optuna.trial import TrialState
 from .pareto import study_reference_point
 from .progress import make_progress
 from .storage import (RunFolderLock, SharedStore, StorageError, is_journal_url, open_storage, read_run_json,
-                      run_storage_url, shown_url, stored_url, study_names, write_run_json)
-
-try:  # optuna internal: Study.tell without the deep copy of the returned trial
-    from optuna.study._tell import _tell_with_warning
-except ImportError:  # pragma: no cover
-    _tell_with_warning = None
+                      run_storage_url, shown_url, stored_url, study_id, study_names, study_storage, tell,
+                      write_run_json)
 
 logger = logging.getLogger("exodesign.optimize")
 
@@ -94,7 +91,7 @@ class _FixedSpaceGA:
         return dict(self._fixed)
 
     def get_parent_population(self, study, generation):
-        key = (id(study._storage), study._study_id, generation)
+        key = (id(study_storage(study)), study_id(study), generation)
         hit = self._parents.get(key)
         if hit is not None:
             return hit
@@ -279,14 +276,6 @@ def _is_feasible(t) -> bool:
     return t.state == TrialState.COMPLETE and all(v <= 0.0 for v in t.constraints.values())
 
 
-def _tell(study, trial, values=None, state=None) -> None:
-    if _tell_with_warning is not None:
-        _tell_with_warning(study=study, trial=trial, value_or_values=values, state=state,
-                           skip_if_finished=False)
-    else:  # pragma: no cover
-        study.tell(trial, values, state=state)
-
-
 def _space_signature(problem) -> dict:
     space = problem.space
     return {
@@ -444,13 +433,13 @@ def run_study(study, problem, run_dir, *, storage_url=None, resume: bool = False
                                   n_obj)
                 new = work.get_trials(deepcopy=False)[n_persisted:]
                 if handle.kind == "rdb":       # one transaction of bulk INSERTs (add_trials: ORM work per row)
-                    SharedStore(handle, persistent._study_id).commit(new, None)
+                    SharedStore(handle, study_id(persistent)).commit(new, None)
                 else:
                     with handle.batch():
                         persistent.add_trials(new)
                 n_persisted += len(new)
                 if handle.kind == "journal":
-                    n_stored = len(storage.get_all_trials(persistent._study_id, deepcopy=False))
+                    n_stored = len(storage.get_all_trials(study_id(persistent), deepcopy=False))
                     if n_stored != n_persisted:
                         raise StorageError(f"storage {shown_url(url)}: study {name!r} has {n_stored} trials, expected "
                                            f"{n_persisted} — is another process writing to it?")
@@ -565,9 +554,9 @@ def _generation(work, problem, B, generation, variables, sizes, constraint_names
         for k, v in (extra_attrs or {}).items():
             trial.set_user_attr(k, v)
         if finite[i]:
-            _tell(work, trial, F[i].tolist())
+            tell(work, trial, F[i].tolist())
         else:
             trial.set_user_attr("fail_reason", "objective not finite")
-            _tell(work, trial, None, TrialState.FAIL)
+            tell(work, trial, None, TrialState.FAIL)
     front.add(F[feasible])
     return {"evaluations": B, "feasible": int(feasible.sum())}

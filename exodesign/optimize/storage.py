@@ -58,6 +58,36 @@ from ..errors import ExodesignError
 
 logger = logging.getLogger("exodesign.optimize")
 
+# ---- optuna's private names: used here and nowhere else in exodesign ---------------------------
+#: The optuna releases the private uses of this module were tested on; ``pyproject.toml`` pins the
+#: same range and ``tests/unit/test_optuna_private.py`` fails on any other installed optuna.
+OPTUNA_TESTED = ">=5.1,<5.2"
+
+try:  # Study.tell without the deep copy of the returned trial
+    from optuna.study._tell import _tell_with_warning
+except ImportError:  # pragma: no cover
+    _tell_with_warning = None
+
+
+def study_storage(study) -> BaseStorage:
+    """The storage of an ``optuna.Study`` (``Study._storage``)."""
+    return study._storage
+
+
+def study_id(study) -> int:
+    """The storage id of an ``optuna.Study`` (``Study._study_id``)."""
+    return study._study_id
+
+
+def tell(study, trial, values=None, state=None) -> None:
+    """``Study.tell`` without the deep copy of the finished trial it returns (optuna's internal
+    ``_tell_with_warning``; the public ``Study.tell`` if that moves)."""
+    if _tell_with_warning is not None:
+        _tell_with_warning(study=study, trial=trial, value_or_values=values, state=state, skip_if_finished=False)
+    else:  # pragma: no cover
+        study.tell(trial, values, state=state)
+
+
 JOURNAL_NAME = "study.journal"
 RUN_JSON = "run.json"
 JOURNAL_PREFIX = "journal:"

@@ -53,7 +53,7 @@ from .pareto import study_reference_point
 from .runner import GenerationRecord, RunResult, _Front, _now, _quiet_optuna
 from .storage import (SEED_DERIVATION, RunFolderLock, SharedStore, StorageError, StorageHandle, is_evaluated_trial,
                       is_shared_url, open_storage, read_run_json, recorded_storage_url, run_storage_url, same_storage,
-                      shown_url, stored_url, study_names, write_run_json)
+                      shown_url, stored_url, study_id, study_names, write_run_json)
 
 logger = logging.getLogger("exodesign.optimize")
 
@@ -157,7 +157,7 @@ def open_shared_study(study, problem, url, *, create: bool, must_be_new: bool = 
         budget = opt.trials
     if record_budget and not created and stored_budget != budget:
         persistent.set_user_attr(BUDGET_ATTR, {"trials": budget})
-    return SharedStudy(handle, SharedStore(handle, persistent._study_id), persistent, url, name, budget, base_seed,
+    return SharedStudy(handle, SharedStore(handle, study_id(persistent)), persistent, url, name, budget, base_seed,
                        signature, created, notes)
 
 
@@ -461,7 +461,7 @@ def run_workers(study, problem, run_dir, *, storage_url=None, workers: int = 1, 
                                 for k in indices])
         with _quiet_optuna():
             result_study = optuna.load_study(study_name=name, storage=shared.handle.storage)
-        everything, _ = SharedStore(shared.handle, result_study._study_id).new_trials()   # the fast reader
+        everything, _ = SharedStore(shared.handle, study_id(result_study)).new_trials()   # the fast reader
         evaluated = [t for t in everything if is_evaluated_trial(t)]
         n_feasible = sum(_r._is_feasible(t) for t in evaluated)
         info.update(status=status, stopped_at=session["stopped_at"], trials_done=n_done, n_feasible=n_feasible,

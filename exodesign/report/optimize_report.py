@@ -26,7 +26,8 @@ from ..errors import InputError
 from ..geometry import MUSCLE_NAMES, Design
 from ..optimize import pareto as P
 from ..optimize.run_folder import is_run_design_file, is_run_figure_file
-from ..optimize.storage import SEED_DERIVATION, WORKER_KEY, recorded_storage_url, stored_url
+from ..optimize.storage import (SEED_DERIVATION, WORKER_KEY, recorded_storage_url, stored_url, study_id,
+                                study_storage)
 from .output import atomic_directory, package_versions
 
 #: Largest |difference| allowed between the problem's and an exported design's re-evaluated
@@ -182,7 +183,7 @@ WORKER_FIELDS = ("index", "host", "pid", "seed", "status", "n_written", "n_dropp
 def _worker_registry(optuna_study) -> list[dict]:
     """The workers that worked on the study (read from the storage at the time of the report), or []."""
 
-    attrs = optuna_study._storage.get_study_system_attrs(optuna_study._study_id)
+    attrs = study_storage(optuna_study).get_study_system_attrs(study_id(optuna_study))
     recs = sorted((int(k[len(WORKER_KEY):]), v) for k, v in attrs.items() if k.startswith(WORKER_KEY))
     return [{f: rec.get(f, k if f == "index" else None) for f in WORKER_FIELDS} for k, rec in recs]
 
