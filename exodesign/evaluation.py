@@ -9,7 +9,8 @@ import pandas as pd
 from .actuators import get_size
 from .geometry import Design
 from .kinematics import Kinematics, evaluate
-from .report.tables import LIMIT_TOLERANCE, kinematics_table, population_table, summary_table
+from .report.tables import kinematics_table, population_table, summary_table
+from .sizing import LIMIT_TOLERANCE
 
 #: Columns of ``fit_table`` and ``margin_table``.
 FIT_COLUMNS = ("subject_id", "gait", "height_m", "fits", "verdict", "min_contraction_margin",
@@ -184,9 +185,11 @@ class EvaluationResult:
         return pd.concat([kinematics_table(r.kinematics, r.gait, g) for g, r in self.gaits.items()],
                          ignore_index=True)
 
-    def summary(self) -> pd.DataFrame:
-        """Peaks per subject × gait × muscle, with the catalogue limits and ``within_limits``."""
-        lim = muscle_limits(self.design)
+    def summary(self, limits: dict | None = None) -> pd.DataFrame:
+        """Peaks per subject × gait × muscle, with the limits and ``within_limits``; ``limits``
+        ``{"max_contraction": [6], "max_stretch": [6]}`` fractions, default the catalogue's
+        (:func:`muscle_limits`)."""
+        lim = muscle_limits(self.design) if limits is None else limits
         return pd.concat([summary_table(r.kinematics, r.gait, g, limits=lim) for g, r in self.gaits.items()],
                          ignore_index=True)
 
@@ -194,13 +197,13 @@ class EvaluationResult:
         """Mean ± SD over subjects of each muscle's peaks, per gait."""
         return population_table(self.summary())
 
-    def fit(self) -> pd.DataFrame:
+    def fit(self, limits: dict | None = None) -> pd.DataFrame:
         """Whether the design fits each wearer, one row per subject × gait (see ``fit_table``)."""
-        return fit_table(self.summary())
+        return fit_table(self.summary(limits))
 
-    def margins(self) -> pd.DataFrame:
+    def margins(self, limits: dict | None = None) -> pd.DataFrame:
         """Smallest limit margins over the wearers per gait × muscle (see ``margin_table``)."""
-        return margin_table(self.summary())
+        return margin_table(self.summary(limits))
 
 
 def evaluate_design(design: Design, gaitsets) -> EvaluationResult:

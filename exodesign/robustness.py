@@ -31,6 +31,7 @@ from scipy.stats import norm, qmc
 from .anthropometry import HEIGHT_RATIOS
 from .geometry import SEGMENTS, Design, DesignBatch, muscle_segments
 from .kinematics import peaks
+from .sizing import LIMIT_TOLERANCE, within_limits
 
 __all__ = ["FitDraws", "PointMap", "point_map", "draw_fit_errors", "displace", "fit_shares", "FitShares"]
 
@@ -206,7 +207,7 @@ class FitShares:
 
 def fit_shares(batch: DesignBatch, draws: FitDraws, points: PointMap, prepared_gaits, *, rest_length,
                max_contraction, max_stretch, tendon_mode: str, tendon_length=None,
-               standing_length_change=None, tolerance: float = 1e-9, chunk: int = 8192) -> FitShares:
+               standing_length_change=None, tolerance: float = LIMIT_TOLERANCE, chunk: int = 8192) -> FitShares:
     """Per design, wearer and draw: does every muscle stay inside its limits?
 
     Parameters
@@ -253,9 +254,8 @@ def fit_shares(batch: DesignBatch, draws: FitDraws, points: PointMap, prepared_g
             raise ValueError(f"tendon_mode must be refit or keep, got {tendon_mode!r}")
         kap = (rl - (Lmin - lt)) / rl
         st = (Lmax - lt - rl) / rl
-        ok = ((kap <= kmax[b0:b1, None, None, :] + tolerance) & (st <= smax[b0:b1, None, None, :] + tolerance)
-              & (lt >= -tolerance))
-        within[b0:b1] = ok.all(axis=3)
+        within[b0:b1] = within_limits(kap, st, lt, kmax[b0:b1, None, None, :], smax[b0:b1, None, None, :],
+                                      tolerance).all(axis=3)
         worst_k[b0:b1] = kap.max(axis=(1, 2))
         worst_s[b0:b1] = st.max(axis=(1, 2))
     return FitShares(within=within, share=within.mean(axis=1), worst_contraction=worst_k, worst_stretch=worst_s)

@@ -171,7 +171,7 @@ def problem_on(problem, groups):
         if not sets:
             raise ValueError(f"no {g} subject in these heights")
         gaits[g] = concat_gaitsets(sets)
-    return Problem(problem.study, problem.space, gaits, fit_draws=problem.fit_draws is not None)
+    return Problem(problem.study, problem.space, gaits, fit_draws=problem.fit_draws)
 
 
 def with_tendon_rule(problem, tendon: str | None = None, tendon_range_m=None):
@@ -193,7 +193,7 @@ def with_tendon_rule(problem, tendon: str | None = None, tendon_range_m=None):
         upd["tendon_length_m"] = (lo, hi)
     study = problem.study.model_copy(update={"design_space": ds.model_copy(update=upd)})
     return Problem(study, problem.space, {g: gd.gaitset for g, gd in problem.gaits.items()},
-                   holdout=problem.holdout, fit_draws=problem.fit_draws is not None)
+                   holdout=problem.holdout, fit_draws=problem.fit_draws)
 
 
 # ---- covering -----------------------------------------------------------------------------------

@@ -43,6 +43,25 @@ from dataclasses import dataclass
 import numpy as np
 
 TENDON_MODES = ("standing", "per_subject", "shared")
+#: Contraction and stretch up to this much beyond a limit (a fraction of rest length), and a tendon
+#: this much below 0 m, count as within: optimally sized muscles sit exactly at their limits, up to
+#: rounding.
+LIMIT_TOLERANCE = 1e-9
+
+
+def within_limits(max_contraction, max_stretch, tendon_length, contraction_limit, stretch_limit,
+                  tolerance: float = LIMIT_TOLERANCE):
+    """Does a muscle keep its McKibben limits with a tendon ≥ 0? (arrays broadcast together)
+
+    max_contraction, max_stretch : worst contraction / stretch [fraction of rest length]
+    tendon_length : [m] ; contraction_limit, stretch_limit : [fraction]; a NaN limit (a muscle
+    without a catalogue size) is not checked. Returns a bool array.
+    """
+    kl = np.asarray(contraction_limit, dtype=np.float64)
+    sl = np.asarray(stretch_limit, dtype=np.float64)
+    return ((np.isnan(kl) | (np.asarray(max_contraction) <= kl + tolerance))
+            & (np.isnan(sl) | (np.asarray(max_stretch) <= sl + tolerance))
+            & (np.asarray(tendon_length) >= -tolerance))
 
 
 @dataclass(frozen=True)

@@ -59,7 +59,7 @@ import pandas as pd
 from .evaluation import muscle_limits
 from .geometry import MUSCLE_NAMES, Design, DesignBatch
 from .kinematics import peaks, prepare_gait
-from .report.tables import LIMIT_TOLERANCE
+from .sizing import LIMIT_TOLERANCE
 
 #: Step of the central difference for the margin derivatives [m].
 DERIVATIVE_STEP_M = 1e-6

@@ -32,7 +32,7 @@ import numpy as np
 from ..actuators import get_size
 from ..geometry import MUSCLE_NAMES
 from ..kinematics import PreparedGait, peaks, prepare_gait, torque_capacity
-from ..robustness import draw_fit_errors, fit_shares, point_map
+from ..robustness import FitDraws, draw_fit_errors, fit_shares, point_map
 from ..sizing import SizingLimits, size_closed_form, size_cvxpy
 from ..study import ACTION_MUSCLE, Study
 
@@ -120,11 +120,11 @@ class Problem:
     space : DesignSpaceMap
     gaits : dict gait name → GaitSet (already selected/resampled; durations applied)
     holdout : dict gait name → GaitSet of held-out wearers (never searched on), or None
-    fit_draws : False leaves the study's fit draws (``robustness``) out of this problem (the size
-        chart's per-height problems: the draws are checked on the real population)
+    fit_draws : True draws the study's fit draws (``robustness``); a FitDraws reuses ones already
+        drawn (the same study's, e.g. another problem's on other wearers); False or None leaves them out
     """
 
-    def __init__(self, study: Study, space, gaits: dict, holdout: dict | None = None, fit_draws: bool = True):
+    def __init__(self, study: Study, space, gaits: dict, holdout: dict | None = None, fit_draws=True):
         self.study = study
         self.space = space
         self.gaits = {g: GaitData(g, gs, prepare_gait(gs), np.asarray(gs.mass_kg, float), np.asarray(gs.phase))
@@ -135,8 +135,8 @@ class Problem:
         self.torque_safety_factor = float(study.margins.torque_safety_factor)
         rob = study.robustness
         self.points = point_map(space.base)
-        self.fit_draws = None
-        if rob is not None and fit_draws:
+        self.fit_draws = fit_draws if isinstance(fit_draws, FitDraws) else None
+        if rob is not None and fit_draws is True:
             seed = study.optimizer.seed if rob.seed is None else rob.seed
             self.fit_draws = draw_fit_errors(self.points, rob.draws, attachment_m=rob.attachment_mm / 1000.0,
                                              pelvic_tilt_rad=np.radians(rob.pelvic_tilt_deg),
@@ -153,7 +153,7 @@ class Problem:
     def with_gaits(self, gaits: dict, fit_draws: bool = True) -> "Problem":
         """The same problem (design space, margins, the same fit draws unless ``fit_draws`` is
         False) on other wearers."""
-        return Problem(self.study, self.space, gaits, fit_draws=fit_draws and self.fit_draws is not None)
+        return Problem(self.study, self.space, gaits, fit_draws=self.fit_draws if fit_draws else None)
 
     @property
     def fit_tendon_mode(self) -> str:

@@ -18,10 +18,7 @@ import numpy as np
 
 from ..kinematics import as_batch, peaks, prepare_gait
 from ..robustness import fit_shares
-
-#: A contraction or stretch this close beyond its limit counts as within (optimally sized muscles
-#: sit exactly on their limits, up to rounding).
-LIMIT_TOLERANCE = 1e-9
+from ..sizing import within_limits
 
 
 def design_limits(problem, designs) -> tuple[np.ndarray, np.ndarray]:
@@ -47,9 +44,8 @@ def wearer_fit(problem, designs, gaitsets: dict, margins: bool = False) -> dict:
         if gs is None or gs.n_subjects == 0:
             continue
         pk = peaks(batch, gs)
-        ok = ((pk.max_contraction <= kmax[:, None, :] + LIMIT_TOLERANCE)
-              & (pk.max_stretch <= smax[:, None, :] + LIMIT_TOLERANCE) & (pk.tendon_length >= -LIMIT_TOLERANCE))
-        out[g] = ok.all(axis=2)
+        out[g] = within_limits(pk.max_contraction, pk.max_stretch, pk.tendon_length, kmax[:, None, :],
+                               smax[:, None, :]).all(axis=2)
     return out
 
 
@@ -114,9 +110,9 @@ class Recommendation:
 def recommend(chart, candidates: list, reference_height_m: float, knee_reason: str) -> Recommendation | None:
     """The size of ``chart`` that serves the reference height (or the nearest grid height).
 
-    ``candidates``: list of dicts with ``name``, ``trial``, ``polished``, ``design`` (the candidate's
-    design sized on the searched population), in the order the chart preferred them. Without a
-    chart or when no size serves the reference height, the first candidate as it is.
+    ``candidates``: list of dicts with ``name``, ``trial``, ``polished``, in the order the chart
+    preferred them; the first also with ``design`` (sized on the searched population), the answer
+    without a chart or when no size serves the reference height.
     """
     if not candidates:
         return None
@@ -144,24 +140,15 @@ def recommend(chart, candidates: list, reference_height_m: float, knee_reason: s
 
 
 def margins_table(problem, design, gaitsets: dict):
-    """Smallest margin over all wearers per muscle and limit of one design (pandas DataFrame).
-
-    Columns: muscle, contraction_limit, max_contraction, contraction_margin, stretch_limit,
-    max_stretch, stretch_margin (fractions of rest length; margin = limit − worst value, < 0 over
-    the limit), min_tendon_length_m [m].
-    """
-    import pandas as pd
-
-    from ..geometry import MUSCLE_NAMES
+    """Smallest margin over all wearers per muscle and limit of one design, against the study's
+    limits (:func:`exodesign.evaluation.margin_table` over every gait; pandas DataFrame, one row
+    per muscle)."""
+    from ..evaluation import evaluate_design
 
     kmax, smax = design_limits(problem, [design])
-    pk = [peaks(design, gs) for gs in gaitsets.values() if gs is not None and gs.n_subjects]
-    k = np.max([p.max_contraction[0].max(axis=0) for p in pk], axis=0)
-    st = np.max([p.max_stretch[0].max(axis=0) for p in pk], axis=0)
-    t = np.min([p.tendon_length[0].min(axis=0) for p in pk], axis=0)
-    return pd.DataFrame({"muscle": list(MUSCLE_NAMES), "contraction_limit": kmax[0], "max_contraction": k,
-                         "contraction_margin": kmax[0] - k, "stretch_limit": smax[0], "max_stretch": st,
-                         "stretch_margin": smax[0] - st, "min_tendon_length_m": t})
+    m = evaluate_design(design, gaitsets).margins({"max_contraction": kmax[0], "max_stretch": smax[0]})
+    over = "all" if (m["gait"] == "all").any() else m["gait"].iloc[0]
+    return m[m["gait"] == over].drop(columns="gait").reset_index(drop=True)
 
 
 def verdict(problem, answer: Recommendation, pareto_designs: dict) -> dict:
@@ -191,18 +178,15 @@ def verdict(problem, answer: Recommendation, pareto_designs: dict) -> dict:
     else:
         searched_in, held_in = searched, held
 
-    def count(fit: dict, sets: dict) -> dict:
+    def count(fit: dict) -> dict:
         per = {g: (int(v[0].sum()), int(v.shape[1])) for g, v in fit.items()}
-        out_of = {g: sets[g].n_subjects for g in sets if sets[g] is not None}
-        for g in out_of:
-            per.setdefault(g, (0, 0))
         return {"fits": sum(a for a, _ in per.values()), "of": sum(b for _, b in per.values()), "per_gait": per}
 
-    search = count(wearer_fit(problem, [design], searched_in), searched_in)
+    search = count(wearer_fit(problem, [design], searched_in))
     search["outside_range"] = sum(gs.n_subjects for gs in searched.values()) - search["of"]
     holdout = None
     if held:
-        holdout = count(wearer_fit(problem, [design], held_in), held_in)
+        holdout = count(wearer_fit(problem, [design], held_in))
         holdout["outside_range"] = sum(gs.n_subjects for gs in held.values()) - holdout["of"]
         trials = list(pareto_designs)
         per_trial = {}
@@ -234,7 +218,7 @@ def verdict(problem, answer: Recommendation, pareto_designs: dict) -> dict:
     margins = margins_table(problem, design, everyone)
     kmax, smax = design_limits(problem, [design])
     tol = fit_tolerances(design, everyone, max_contraction=kmax[0], max_stretch=smax[0],
-                         tendon="refit" if problem.fit_tendon_mode == "refit" else "keep")
+                         tendon=problem.fit_tendon_mode)
     return {"search": search, "holdout": holdout, "fit_draws": draws, "margins": margins, "tolerances": tol}
 
 
@@ -242,37 +226,35 @@ def margin_diagnosis(problem, x, size_index=None) -> list[str]:
     """Which of the study's margins keep one infeasible design from being feasible, in words.
 
     The design is evaluated again with each margin relaxed alone (contraction margin 0, stretch
-    margin 0, torque safety factor 1) and with all three relaxed; each line says what that changes.
+    margin 0, torque safety factor 1) and, when none alone is the cause, with all three relaxed;
+    each line says what that changes.
     """
     from ..study import Margins
 
     m = problem.study.margins
+    X = np.atleast_2d(x)
     si = None if size_index is None else np.atleast_2d(size_index)
-    base = problem.evaluate(np.atleast_2d(x), si)
-    names = problem.constraint_names
-    before = {c for c, g in zip(names, base.G[0]) if g > 0}
-    trials = [("contraction_points", 0.0, f"the contraction margin ({m.contraction_points:g} points)"),
-              ("stretch_points", 0.0, f"the stretch margin ({m.stretch_points:g} points)"),
-              ("torque_safety_factor", 1.0, f"the torque safety factor ({m.torque_safety_factor:g})")]
+    gaits = {g: gd.gaitset for g, gd in problem.gaits.items()}
+
+    def violated(**relax) -> set:
+        study = problem.study.model_copy(update={"margins": Margins(**{**m.model_dump(), **relax})})
+        ev = type(problem)(study, problem.space, gaits, fit_draws=problem.fit_draws).evaluate(X, si)
+        return {c for c, g in zip(problem.constraint_names, ev.G[0]) if g > 0}
+
+    before = violated()
+    relaxations = [(f, v, label) for f, v, label in (
+        ("contraction_points", 0.0, f"the contraction margin ({m.contraction_points:g} points)"),
+        ("stretch_points", 0.0, f"the stretch margin ({m.stretch_points:g} points)"),
+        ("torque_safety_factor", 1.0, f"the torque safety factor ({m.torque_safety_factor:g})"))
+        if getattr(m, f) != v]
     lines = []
-    relaxed_all = {}
-    for field, value, label in trials:
-        if getattr(m, field) == value:
-            continue
-        relaxed_all[field] = value
-        study = problem.study.model_copy(update={"margins": Margins(**{**m.model_dump(), field: value})})
-        ev = type(problem)(study, problem.space, {g: gd.gaitset for g, gd in problem.gaits.items()},
-                           fit_draws=problem.fit_draws is not None).evaluate(np.atleast_2d(x), si)
-        after = {c for c, g in zip(names, ev.G[0]) if g > 0}
-        cleared = sorted(before - after)
-        if cleared:
-            lines.append(f"without {label}: " + ", ".join(f"`{c}`" for c in cleared) + " would be met"
+    for field, value, label in relaxations:
+        after = violated(**{field: value})
+        if before - after:
+            lines.append(f"without {label}: " + ", ".join(f"`{c}`" for c in sorted(before - after)) + " would be met"
                          + (" and the design feasible" if not after else ""))
-    if relaxed_all and not lines:
-        study = problem.study.model_copy(update={"margins": Margins(**{**m.model_dump(), **relaxed_all})})
-        ev = type(problem)(study, problem.space, {g: gd.gaitset for g, gd in problem.gaits.items()},
-                           fit_draws=problem.fit_draws is not None).evaluate(np.atleast_2d(x), si)
-        after = {c for c, g in zip(names, ev.G[0]) if g > 0}
+    if relaxations and not lines:
+        after = violated(**{f: v for f, v, _ in relaxations})
         lines.append("no margin alone is the cause" + ("; without any margin the design would be feasible"
                                                       if not after else "; it stays infeasible without any margin"))
     return lines

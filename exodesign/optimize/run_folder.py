@@ -4,13 +4,13 @@ A run folder is new, empty, or a run folder of the same study: then ``--resume``
 ``--overwrite`` starts it over (removing only the files a run writes). Any other non-empty folder
 is refused: a run never deletes or replaces a file it did not write. Inside ``designs/`` and
 ``figures/``, which are replaced as whole folders, every file a run does not write is carried
-over into the new folder (:func:`is_run_design_file`, :func:`is_run_figure_file`).
+over into the new folder (:func:`is_run_design_file`, :func:`is_run_figure_file`, given to
+``report.output.atomic_directory`` as ``ours``).
 """
 from __future__ import annotations
 
 import json
 import re
-import shutil
 from pathlib import Path
 
 import yaml
@@ -37,7 +37,7 @@ def is_run_figure_file(name: str) -> bool:
 
 
 def _is_ours(path: Path) -> bool:
-    if path.name in RUN_FILES or path.name.startswith((".designs.", ".figures.", "run.json.", ".")):
+    if path.name in RUN_FILES or path.name.startswith("."):      # hidden: temporary and lock files
         return True
     if path.is_dir() and path.name in ("designs", "figures"):
         check = is_run_design_file if path.name == "designs" else is_run_figure_file
@@ -59,13 +59,9 @@ def run_folder_study(run_dir: Path) -> str | None:
     """The study name a run folder was written for (``run.json``, else ``study.resolved.yaml``), or
     None when it is not a run folder."""
     info = run_dir / "run.json"
-    if info.is_file():
-        try:
-            name = json.loads(info.read_text()).get("study_name")
-            if name:
-                return str(name)
-        except (OSError, ValueError, AttributeError):
-            pass
+    name = _json_key(info, "study_name")
+    if name:
+        return name
     resolved = run_dir / "study.resolved.yaml"
     if resolved.is_file():
         try:
@@ -79,16 +75,30 @@ def run_folder_study(run_dir: Path) -> str | None:
     return None
 
 
+def _json_key(path: Path, key: str) -> str | None:
+    """``key`` of a JSON object file, or None (missing, unreadable or not an object)."""
+    try:
+        value = json.loads(path.read_text()).get(key)
+    except (OSError, ValueError, AttributeError):
+        return None
+    return str(value) if value else None
+
+
+def _entries(folder: Path, field: str) -> list[Path]:
+    """The entries of an output folder ([] if it does not exist); a file in its place is refused."""
+    if not folder.exists():
+        return []
+    if not folder.is_dir():
+        raise InputError(str(folder), field, "is a file, not a folder")
+    return sorted(folder.iterdir())
+
+
 def check_run_folder(run_dir, study_name: str, *, resume: bool = False, overwrite: bool = False,
                      field: str = "--out") -> None:
     """Refuse a run folder a run may not write into (see the module docstring); one-line
     :class:`~exodesign.errors.InputError` naming the folder and ``field``."""
     run_dir = Path(run_dir)
-    if not run_dir.exists():
-        return
-    if not run_dir.is_dir():
-        raise InputError(str(run_dir), field, "is a file, not a folder")
-    entries = sorted(run_dir.iterdir())
+    entries = _entries(run_dir, field)
     if not entries:
         return
     owner = run_folder_study(run_dir)
@@ -127,19 +137,6 @@ def clear_run_folder(run_dir) -> list[str]:
     return gone
 
 
-def carry_over(old: Path, new: Path, is_ours) -> list[str]:
-    """Move every entry of ``old`` that is not the toolkit's (``is_ours(name)`` False) and not in
-    ``new`` into ``new``, so that replacing ``old`` by ``new`` loses none of them."""
-    moved = []
-    if not old.is_dir():
-        return moved
-    for p in old.iterdir():
-        if not is_ours(p.name) and not (new / p.name).exists():
-            shutil.move(str(p), str(new / p.name))
-            moved.append(p.name)
-    return moved
-
-
 #: Files a sweep writes at the top of its folder (besides its height run folders, ``designs/``
 #: and ``figures/``).
 SWEEP_FILES = ("sweep.json", "sweep.csv", "sweep_pareto.csv", "sweep.md", "fixed_design.yaml", "fixed_design.csv",
@@ -151,11 +148,7 @@ def check_sweep_folder(out, study_name: str, field: str = "--out") -> None:
     """A sweep folder is new, empty, or a sweep folder of the same study (its height folders are
     reused or resumed); anything else is refused in one line naming ``field``."""
     out = Path(out)
-    if not out.exists():
-        return
-    if not out.is_dir():
-        raise InputError(str(out), field, "is a file, not a folder")
-    entries = sorted(out.iterdir())
+    entries = _entries(out, field)
     if not entries:
         return
     summary = out / "sweep.json"
@@ -165,11 +158,7 @@ def check_sweep_folder(out, study_name: str, field: str = "--out") -> None:
                        entries[0].name)
         raise InputError(str(out), field, f"holds files that are not an exodesign sweep (e.g. {foreign}); "
                                           "choose a new or empty folder")
-    if summary.is_file():
-        try:
-            owner = json.loads(summary.read_text()).get("study")
-        except (OSError, ValueError, AttributeError):
-            owner = None
-        if owner and owner != study_name:
-            raise InputError(str(out), field, f"holds a sweep of study {owner!r}, not {study_name!r}; choose "
+    owner = _json_key(summary, "study")
+    if owner and owner != study_name:
+        raise InputError(str(out), field, f"holds a sweep of study {owner!r}, not {study_name!r}; choose "
                                               "another folder")

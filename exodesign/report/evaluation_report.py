@@ -10,7 +10,7 @@ from ..evaluation import fit_table, margin_table
 from ..geometry import MUSCLE_NAMES
 from . import figures
 from .output import atomic_directory, package_versions, write_json, write_table
-from .tables import LIMIT_TOLERANCE
+from ..sizing import LIMIT_TOLERANCE
 
 COLUMN_DOC = """\
 | column | meaning | unit |

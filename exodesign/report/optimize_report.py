@@ -321,7 +321,7 @@ def write_run_folder(run_dir, study, study_path, problem, optuna_study, *, seed=
             d = replace(d, description=f"exodesign optimize, study {study.name}: trial {n} polished with scipy COBYLA")
             d.to_yaml(run_dir / "designs" / f"{stem}.yaml")
             files.append(f"designs/{stem}.yaml")
-            feasible = bool(problem.evaluate(p.x[None, :], None if SI is None else SI[i:i + 1]).feasible[0])
+            feasible = bool(p.feasible)          # polish keeps only points that meet every constraint
             polished_x[n] = (p.x, feasible and p.dominates)
             polished.append({"trial": n, "design_file": f"designs/{stem}.yaml", "evaluations": p.evaluations,
                              "dominates_start": p.dominates, "feasible": feasible,
@@ -357,9 +357,9 @@ def write_run_folder(run_dir, study, study_path, problem, optuna_study, *, seed=
 
         CX = np.array(cand_X)
         CSI = None if SI is None else np.array(cand_SI)
-        for c, x in enumerate(CX):
-            si = None if CSI is None else CSI[c:c + 1]
-            candidates[c]["design"] = problem.design(x[None, :], si, index=0, name=f"{study.name}-recommended")
+        # the first candidate as sized on the searched wearers: the answer when no size serves the reference height
+        candidates[0]["design"] = problem.design(CX[:1], None if CSI is None else CSI[:1], index=0,
+                                                 name=f"{study.name}-recommended")
         chart = size_chart(problem, CX, size_index=CSI, names=[c["name"] for c in candidates], prefer="order")
         size_md = size_chart_markdown(chart)
         files.append(_write_csv(run_dir / "sizes.csv", chart.table()))

@@ -8,9 +8,7 @@ from ..geometry import JOINTS, MUSCLE_JOINT, MUSCLE_NAMES
 from ..kinematics import Kinematics
 
 ANGLE_COLUMNS = ("hip_flexion", "knee_flexion", "ankle_dorsiflexion")
-#: Contraction and stretch up to this much beyond a limit (a fraction of rest length) count as
-#: within it: optimally sized muscles sit exactly at their limits, up to rounding.
-LIMIT_TOLERANCE = 1e-9
+from ..sizing import within_limits
 
 
 def kinematics_table(kin: Kinematics, gait, gait_name: str, design_index: int = 0) -> pd.DataFrame:
@@ -99,10 +97,9 @@ def summary_table(kin: Kinematics, gait, gait_name: str, limits=None, design_ind
         smax = np.asarray(limits["max_stretch"], float)[mm.ravel()]
         out["contraction_limit"] = kmax
         out["stretch_limit"] = smax
-        # the sizing puts muscles exactly at their limits: within 1e-9 (rounding) counts as within
-        out["within_limits"] = ((np.isnan(kmax) | (out["max_contraction"] <= kmax + LIMIT_TOLERANCE))
-                                & (np.isnan(smax) | (out["max_stretch"] <= smax + LIMIT_TOLERANCE))
-                                & (out["tendon_length_m"] >= -LIMIT_TOLERANCE))
+        # the sizing puts muscles exactly at their limits: within LIMIT_TOLERANCE (rounding) counts as within
+        out["within_limits"] = within_limits(out["max_contraction"].to_numpy(), out["max_stretch"].to_numpy(),
+                                             out["tendon_length_m"].to_numpy(), kmax, smax)
     return out
 
 

@@ -15,7 +15,7 @@ from exodesign.gait import load_population
 from exodesign.geometry import MUSCLE_NAMES
 from exodesign.kinematics import peaks
 from exodesign.presets import paper_design
-from exodesign.report.tables import LIMIT_TOLERANCE
+from exodesign.sizing import LIMIT_TOLERANCE
 from exodesign.sizing import SizingLimits, size_closed_form
 
 from .helpers import RUNNING, SUBJECTS, WALKING, run_cli

@@ -63,15 +63,24 @@ def test_cr_only_line_ends_are_read(tmp_path):
     assert r.returncode == 0, r.stderr
 
 
-@pytest.mark.parametrize("kind", ["fifo", "dev_zero", "folder", "binary", "huge", "symlink_loop"])
-def test_files_that_are_not_studies_are_refused_without_reading_them(tmp_path, kind):
-    path = tmp_path / "s.yaml"
+def _not_a_text_file(path: Path, kind: str) -> bool:
+    """Make ``path`` a FIFO, a link to /dev/zero or a folder; False for any other kind."""
     if kind == "fifo":
         os.mkfifo(path)
     elif kind == "dev_zero":
         path.symlink_to("/dev/zero")
     elif kind == "folder":
         path.mkdir()
+    else:
+        return False
+    return True
+
+
+@pytest.mark.parametrize("kind", ["fifo", "dev_zero", "folder", "binary", "huge", "symlink_loop"])
+def test_files_that_are_not_studies_are_refused_without_reading_them(tmp_path, kind):
+    path = tmp_path / "s.yaml"
+    if _not_a_text_file(path, kind):
+        pass
     elif kind == "binary":
         path.write_bytes(b"format: \x00\x01\x02")
     elif kind == "huge":
@@ -121,12 +130,8 @@ def test_a_per_kg_requirement_names_the_wearer_without_a_mass(tmp_path):
 def test_gait_files_that_cannot_be_records_are_refused(tmp_path, kind):
     path = tmp_path / "me.csv"
     head = "time,hip_flexion_deg,knee_flexion_deg,ankle_dorsiflexion_deg\n"
-    if kind == "fifo":
-        os.mkfifo(path)
-    elif kind == "dev_zero":
-        path.symlink_to("/dev/zero")
-    elif kind == "folder":
-        path.mkdir()
+    if _not_a_text_file(path, kind):
+        pass
     elif kind == "binary":
         path.write_bytes(head.encode() + b"0,1,2\x00,3\n")
     elif kind == "long_cell":

@@ -18,6 +18,7 @@ from exodesign.export.source import resolve_design
 from exodesign.geometry import Design
 from exodesign.optimize.setup import build_problem
 from exodesign.report.optimize_report import write_run_folder
+from exodesign.sizes import DEFAULT_HEIGHTS_M
 from exodesign.study import study_from_dict
 
 from .helpers import STUDY, fill
@@ -72,14 +73,14 @@ def test_one_recommended_design_everywhere(robust_run):
     assert marked == [rec["trial"]]
     # the size chart's size for the reference height is the recommended geometry and lengths
     sizes = _rows(folder / "sizes.csv")
-    ref_cm = 100 * problem.space.base.reference_height
-    grid = sorted({float(r["height_min_cm"]) for r in sizes} | {float(r["height_max_cm"]) for r in sizes})
-    home = next(r for r in sizes if float(r["height_min_cm"]) - 1.25 <= ref_cm <= float(r["height_max_cm"]) + 1.25)
-    assert home["candidate"] == rec["geometry"]
-    for m, mu in enumerate(design.muscles):
+    grid = DEFAULT_HEIGHTS_M                                  # the chart's grid heights [m]
+    home_m = grid[np.argmin(np.abs(grid - problem.space.base.reference_height))]
+    home = next(r for r in sizes if float(r["height_min_cm"]) - 1e-6 <= 100 * home_m <= float(r["height_max_cm"]) + 1e-6)
+    assert int(home["size"]) == rec["size"] and home["candidate"] == rec["geometry"]
+    for mu in design.muscles:
         assert float(home[f"rest_length_m.{mu.name}"]) == pytest.approx(mu.rest_length, abs=1e-12)
-    assert rec["height_range_m"] == [float(home["height_min_cm"]) / 100, float(home["height_max_cm"]) / 100]
-    assert grid
+    assert rec["height_range_m"] == pytest.approx([float(home["height_min_cm"]) / 100,
+                                                   float(home["height_max_cm"]) / 100], abs=1e-12)
     text = (folder / "report.md").read_text()
     assert text.index("## Build this") < text.index("## What was searched")
     assert "designs/recommended.yaml" in text.split("## What was searched")[0]

@@ -4,7 +4,7 @@ from __future__ import annotations
 from exodesign.evaluation import evaluate_design
 from exodesign.gait import load_population
 from exodesign.presets import paper_design
-from exodesign.report.tables import LIMIT_TOLERANCE
+from exodesign.sizing import LIMIT_TOLERANCE
 
 
 def test_a_negative_tendon_is_not_within_limits():
