@@ -3,7 +3,7 @@
 :func:`write_sweep_folder` writes what :func:`exodesign.sweep.run_sweep` computed (every file
 atomically; ``figures/`` and ``designs/`` swapped as whole folders). :func:`size_chart_markdown`
 renders a :class:`exodesign.sizes.SizeChart` as a report section (also used by the optimize
-report, see :func:`size_chart_section`). Files and columns: ``docs/sweep_sizes.md``.
+report). Files and columns: ``docs/sweep_sizes.md``.
 """
 from __future__ import annotations
 
@@ -124,19 +124,6 @@ def _reach_table(chart, limit: int = 12) -> str | None:
     more = f"\n({len(R) - limit} more candidates not shown.)\n" if len(R) > limit else ""
     return _table(["geometry", "longest range of one size [cm]", "one size from the lowest height [cm]",
                    "grid heights it can serve"], rows) + more
-
-
-def size_chart_section(problem, pareto_set, heights=None, **kwargs) -> tuple:
-    """(markdown, SizeChart) of a run's ``both`` Pareto set as candidates (for the optimize report);
-    ``heights`` as for :func:`exodesign.sizes.size_chart` (default 150–200 cm every 2.5 cm)."""
-    from ..sizes import size_chart
-
-    if pareto_set is None or not len(pareto_set):
-        return "## Size chart\n\nNo feasible design: no size chart.\n\n", None
-    X, SI = P.design_inputs(pareto_set.trials, problem.space)
-    names = [f"trial {int(n)}" for n in pareto_set.trials["number"]]
-    chart = size_chart(problem, X, heights, size_index=SI, names=names, **kwargs)
-    return size_chart_markdown(chart), chart
 
 
 # ---- figures -------------------------------------------------------------------------------------------

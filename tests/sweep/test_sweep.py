@@ -235,20 +235,6 @@ def test_a_malformed_design_file_fails_before_any_optimisation(study_file, tmp_p
     assert not (tmp_path / "out").exists()
 
 
-def test_size_chart_section_for_a_runs_report(sweep, tiny_problem):
-    """What the optimize report's "Size chart" section calls: the run's `both` set as candidates."""
-    from exodesign.optimize import pareto as P
-    from exodesign.report.sweep_report import size_chart_section
-
-    table = pd.read_parquet(sweep[0] / "h170" / "trials.parquet")
-    sets = P.pareto_sets(table, tiny_problem.objective_names)
-    text, chart = size_chart_section(tiny_problem, sets["both"], heights=[1.6, 1.7, 1.8])
-    assert text.startswith("## Size chart") and chart.n_sizes >= 1
-    assert chart.candidate_names == [f"trial {int(n)}" for n in sets["both"].trials["number"]]
-    empty = P.pareto_sets(table.iloc[:0], tiny_problem.objective_names)["both"]
-    assert size_chart_section(tiny_problem, empty)[1] is None
-
-
 def test_worker_errors_come_back_as_input_errors():
     from exodesign.errors import ExodesignError
     from exodesign.sweep import _raise_worker_error
