@@ -597,9 +597,10 @@ def _build_this_md(study, problem, v, run_dir: Path) -> str:
           "limit (`tolerances.csv`; the five smallest):\n\n")
     s += tolerance_markdown(tol.nsmallest(5, "tolerance_m")) + "\n"
     rd = run_dir.as_posix()
-    s += ("Check and export it (each command runs as printed):\n\n```bash\n"
+    s += ("Check and export it (each command runs as printed; `--format osim` also works with the engines "
+          "extra, `pip install 'exodesign[engines]'`):\n\n```bash\n"
           f"exodesign evaluate {rd}/designs/recommended.yaml --gait both --out {rd}/check-recommended\n"
-          f"exodesign export {rd} --design recommended --format osim --out {rd}/recommended.osim\n```\n\n")
+          f"exodesign export {rd} --design recommended --format mjcf --out {rd}/recommended.xml\n```\n\n")
     return s
 
 

@@ -127,7 +127,7 @@ def test_printed_commands_run_as_printed(robust_run):
         r = subprocess.run([str(exe), *args[1:]], capture_output=True, text=True, timeout=600)
         assert r.returncode == 0, (c, r.stderr)
     assert (folder / "check-recommended" / "summary.csv").exists()
-    assert (folder / "recommended.osim").exists()
+    assert (folder / "recommended.xml").exists()
 
 
 def test_same_seed_same_draws_and_common_random_numbers():
