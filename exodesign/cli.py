@@ -334,8 +334,10 @@ def _remove_unused_run_dir(run_dir: Path) -> None:
 @click.option("--workers", type=click.IntRange(min=1), default=None,
               help="Worker processes on this host, all on one study (any storage; with an RDB --storage, "
                    "other hosts can join with `exodesign worker`).")
+@click.option("--deterministic", is_flag=True,
+              help="Set optimizer.deterministic: the same seed gives the same trials for any --workers.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
-def optimize(study_file, out, resume, overwrite, seed, trials, storage_url, workers, quiet):
+def optimize(study_file, out, resume, overwrite, seed, trials, storage_url, workers, deterministic, quiet):
     """Search attachment points (with rest and tendon lengths sized by the LP) for a study.
 
     Writes the storage, all trials, Pareto sets for walking, running and both, hypervolume,
@@ -363,19 +365,21 @@ def optimize(study_file, out, resume, overwrite, seed, trials, storage_url, work
                        + (["--seed", str(seed)] if seed is not None else [])
                        + (["--trials", str(trials)] if trials is not None else [])
                        + (["--storage", stored_url(storage_url)] if storage_url else [])
-                       + (["--workers", str(workers)] if workers is not None else []))
+                       + (["--workers", str(workers)] if workers is not None else [])
+                       + (["--deterministic"] if deterministic else []))
         check_run_folder(run_dir, study.name, resume=resume, overwrite=overwrite,
                          field="--out" if out is not None or not study.output else "output")
         if overwrite and run_dir.exists():
             clear_run_folder(run_dir)            # the previous run's own files; nothing else
-        overrides = {k: v for k, v in (("trials", trials), ("seed", seed)) if v is not None}
+        overrides = {k: v for k, v in (("trials", trials), ("seed", seed),
+                                       ("deterministic", True if deterministic else None)) if v is not None}
         if overrides:      # the study as searched: the report and the resolved file show the budget and seed used
             study = study.model_copy(update={"optimizer": study.optimizer.model_copy(update=overrides)})
         if overrides or not (run_dir / "study.resolved.yaml").exists():
             # first: a run killed before it ends can still be reported (exodesign report)
             make_folder(run_dir, "--out" if out is not None or not study.output else "output")
             write_resolved_study(run_dir, study, study_file)
-        n_workers = workers_mode(run_dir, url, workers, resume)
+        n_workers = workers_mode(run_dir, url, workers, resume, deterministic=study.optimizer.deterministic)
         try:
             if n_workers is None:
                 result = run_study(study, problem, run_dir, storage_url=url, resume=resume, seed=seed_used,

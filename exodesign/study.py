@@ -266,6 +266,10 @@ class Optimizer(_Strict):
     trials: int | None = Field(default=2000, gt=0, le=10_000_000)
     time_budget_s: float | None = Field(default=None, gt=0)
     seed: int = 0
+    deterministic: bool = Field(
+        default=False, description="generation-synchronous search: the same seed gives the same trials for any "
+                                   "number of workers (and after a resume); workers wait for each other once per "
+                                   "generation")
     polish: Literal["none", "recommended", "front"] = Field(
         default="none", description="polish the recommended design, or every design of the 'both' Pareto set, "
                                     "with scipy (COBYLA, ε-constraint) after the search")

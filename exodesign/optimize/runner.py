@@ -348,6 +348,8 @@ def run_study(study, problem, run_dir, *, storage_url=None, resume: bool = False
     constraint_names = list(problem.constraint_names)
     signature = _space_signature(problem)
     signature.update(algorithm=opt.algorithm, population_size=pop_size, seed=base_seed)
+    if opt.deterministic:
+        raise ValueError("the deterministic mode runs through exodesign.optimize.workers.run_workers")
 
     lock = RunFolderLock(run_dir).acquire()
     info = None
@@ -507,6 +509,10 @@ def _check_signature(persistent, signature, n_obj, url) -> None:
         if stored.get(key) != signature.get(key):
             raise StorageError(f"cannot resume study {persistent.study_name!r}: its {key} changed since the run "
                                f"started ({stored.get(key)} → {signature.get(key)})")
+    if bool(stored.get("deterministic", False)) != bool(signature.get("deterministic", False)):
+        was = "deterministic" if stored.get("deterministic") else "free (not deterministic)"
+        raise StorageError(f"cannot resume study {persistent.study_name!r}: it ran in the {was} mode; set "
+                           f"optimizer.deterministic: {str(bool(stored.get('deterministic'))).lower()} in the study")
     if not np.allclose(stored.get("bounds_m"), signature["bounds_m"], rtol=0, atol=1e-12):
         raise StorageError(f"cannot resume study {persistent.study_name!r}: variable bounds changed")
 
@@ -527,6 +533,17 @@ def _generation(work, problem, B, generation, variables, sizes, constraint_names
     """Ask B trials, evaluate them in one call, set constraints and attrs, tell all.
 
     ``extra_attrs``: more user attrs for every trial (the multi-worker runner's ``worker``)."""
+    trials, X, S = propose(work, B, variables, sizes)
+    outcomes = evaluate_outcomes(problem, X, S, generation, constraint_names, n_obj, extra_attrs)
+    for trial, outcome in zip(trials, outcomes):
+        apply_outcome(work, trial, outcome)
+    feasible = [o["attrs"]["feasible"] for o in outcomes]
+    front.add(np.asarray([o["values"] for o, f in zip(outcomes, feasible) if f], dtype=float).reshape(-1, n_obj))
+    return {"evaluations": B, "feasible": int(sum(feasible))}
+
+
+def propose(work, B, variables, sizes) -> tuple[list, np.ndarray, np.ndarray | None]:
+    """Ask B trials of the working copy: (trials, X [B, n_var] m, size indices [B, n_size] or None)."""
     trials = [work.ask() for _ in range(B)]
     X = np.empty((B, len(variables)))
     S = np.empty((B, len(sizes)), dtype=int) if sizes else None
@@ -534,6 +551,13 @@ def _generation(work, problem, B, generation, variables, sizes, constraint_names
         X[i] = [trial.suggest_float(n, lo, hi, step=st) for n, lo, hi, st in variables]
         if sizes:
             S[i] = [choices.index(trial.suggest_categorical(n, choices)) for n, choices in sizes]
+    return trials, X, S
+
+
+def evaluate_outcomes(problem, X, S, generation, constraint_names, n_obj, extra_attrs=None) -> list[dict]:
+    """Evaluate designs X [B, n_var] in one call: per design ``{"values": list | None (objectives
+    not finite → FAIL), "constraints": [(name, g)], "attrs": user attrs}``."""
+    B = len(X)
     ev = problem.evaluate(X, S)
     F = np.asarray(ev.F, dtype=float).reshape(B, n_obj)
     G = np.asarray(ev.G, dtype=float).reshape(B, len(constraint_names))
@@ -543,20 +567,34 @@ def _generation(work, problem, B, generation, variables, sizes, constraint_names
     violation = np.clip(G, 0.0, None).sum(axis=1)
     rest = np.asarray(ev.rest_length, dtype=float).reshape(B, -1) if getattr(ev, "rest_length", None) is not None \
         else None
-    for i, trial in enumerate(trials):
-        for cname, g in zip(constraint_names, G[i].tolist()):
-            trial.set_constraint(cname, g)
-        trial.set_user_attr("generation", generation)
-        trial.set_user_attr("feasible", bool(feasible[i]))
-        trial.set_user_attr("total_violation", float(violation[i]) if math.isfinite(violation[i]) else None)
+    out = []
+    for i in range(B):
+        attrs = {"generation": generation, "feasible": bool(feasible[i]),
+                 "total_violation": float(violation[i]) if math.isfinite(violation[i]) else None}
         if rest is not None:
-            trial.set_user_attr("rest_length_m", [float(v) if math.isfinite(v) else None for v in rest[i]])
-        for k, v in (extra_attrs or {}).items():
-            trial.set_user_attr(k, v)
-        if finite[i]:
-            tell(work, trial, F[i].tolist())
-        else:
-            trial.set_user_attr("fail_reason", "objective not finite")
-            tell(work, trial, None, TrialState.FAIL)
-    front.add(F[feasible])
-    return {"evaluations": B, "feasible": int(feasible.sum())}
+            attrs["rest_length_m"] = [float(v) if math.isfinite(v) else None for v in rest[i]]
+        attrs.update(extra_attrs or {})
+        if not finite[i]:
+            attrs["fail_reason"] = "objective not finite"
+        out.append({"values": F[i].tolist() if finite[i] else None,
+                    "constraints": list(zip(constraint_names, G[i].tolist())), "attrs": attrs})
+    return out
+
+
+def stored_outcome(t, constraint_names) -> dict:
+    """The outcome (as :func:`evaluate_outcomes` gives it) of a finished trial read from a storage."""
+    c = t.constraints
+    return {"values": list(t.values) if t.state == TrialState.COMPLETE else None,
+            "constraints": [(n, c[n]) for n in constraint_names], "attrs": dict(t.user_attrs)}
+
+
+def apply_outcome(work, trial, outcome) -> None:
+    """Set an asked trial's constraints and user attrs and tell it (COMPLETE, or FAIL without values)."""
+    for cname, g in outcome["constraints"]:
+        trial.set_constraint(cname, g)
+    for k, v in outcome["attrs"].items():
+        trial.set_user_attr(k, v)
+    if outcome["values"] is not None:
+        tell(work, trial, outcome["values"])
+    else:
+        tell(work, trial, None, TrialState.FAIL)

@@ -757,6 +757,8 @@ def load_run_study(run_dir, study_name: str | None = None) -> optuna.Study:
 EVALUATED_ATTR = "generation"
 #: Study system attr prefix of the worker registry (``exodesign:worker:<index>`` → its record).
 WORKER_KEY = "exodesign:worker:"
+#: Prefix of the deterministic mode's chunk claims (study system attrs ``exodesign:claim:<generation>:<chunk>``).
+CLAIM_KEY = "exodesign:claim:"
 #: How worker k's sampler seed follows from the run's seed (recorded in run.json and the report).
 SEED_DERIVATION = "numpy.random.SeedSequence(seed, spawn_key=(worker_index,))"
 
@@ -814,12 +816,16 @@ class SharedStore:
         return sum(is_evaluated_trial(t) for t in self.storage.get_all_trials(self.study_id, deepcopy=False))
 
     # -- writing ---------------------------------------------------------------------------------
-    def commit(self, trials: list, budget: int | None) -> list[int]:
-        """Store (up to the budget) these finished trials atomically; the numbers they got, in order."""
+    def commit(self, trials: list, budget: int | None, at: int | None = None) -> list[int]:
+        """Store (up to the budget) these finished trials atomically; the numbers they got, in order.
+
+        ``at``: the position of ``trials[0]`` in the study's sequence of evaluated trials (the
+        deterministic mode). Those already stored at their positions are skipped, the rest are
+        stored only if the sequence has reached ``at`` (no gap); otherwise nothing is stored."""
         if not trials:
             return []
         if self.handle.kind == "rdb":
-            return _rdb_commit(self.storage, self.study_id, trials, budget)
+            return _rdb_commit(self.storage, self.study_id, trials, budget, at)
         if self.handle.kind != "journal":
             raise StorageError("several workers need a journal or an RDB storage")
         backend = self.handle.backend
@@ -827,11 +833,29 @@ class SharedStore:
         with backend.locked_batch():
             stored = self.storage.get_all_trials(self.study_id, deepcopy=False)
             n_eval = sum(is_evaluated_trial(t) for t in stored)
-            k = len(trials) if budget is None else max(0, min(len(trials), budget - n_eval))
+            take = _positioned(trials, n_eval, at)
+            k = len(take) if budget is None else max(0, min(len(take), budget - n_eval))
             n0 = len(stored)
-            for t in trials[:k]:
+            for t in take[:k]:
                 self.storage.create_new_trial(self.study_id, template_trial=t)
         return list(range(n0, n0 + k))
+
+    def claim(self, key: str, record: dict) -> dict | None:
+        """Set the study system attr ``key`` to ``record`` unless it is set (atomic, like a commit):
+        None if this call set it, else the record that was there."""
+        key = CLAIM_KEY + key
+        if self.handle.kind == "rdb":
+            return _rdb_claim_key(self.storage, self.study_id, key, record)
+        with self.handle.backend.locked_batch():
+            held = self.storage.get_study_system_attrs(self.study_id).get(key)
+            if held is None:
+                self.storage.set_study_system_attr(self.study_id, key, record)
+        return held
+
+    def claims(self, prefix: str) -> dict[str, dict]:
+        """The claims whose keys start with ``prefix`` (without :data:`CLAIM_KEY`)."""
+        attrs = self.storage.get_study_system_attrs(self.study_id)
+        return {k[len(CLAIM_KEY):]: v for k, v in attrs.items() if k.startswith(CLAIM_KEY + prefix)}
 
     def claim_workers(self, n: int, make_record) -> list[int]:
         """Reserve the next ``n`` worker indices; ``make_record(index)`` → the JSON record stored."""
@@ -899,7 +923,17 @@ def _utc_naive(dt):
     return None if dt is None else dt.astimezone(timezone.utc).replace(tzinfo=None)
 
 
-def _rdb_commit(storage, study_id: int, trials: list, budget: int | None) -> list[int]:
+def _positioned(trials: list, n_eval: int, at: int | None) -> list:
+    """The trials to store when ``n_eval`` evaluated trials are stored and ``trials[0]`` belongs at
+    position ``at`` (None: anywhere): the ones not stored yet, or none if there is a gap."""
+    if at is None:
+        return trials
+    if n_eval < at or n_eval >= at + len(trials):
+        return []
+    return trials[n_eval - at:]
+
+
+def _rdb_commit(storage, study_id: int, trials: list, budget: int | None, at: int | None = None) -> list[int]:
     """Bulk-insert finished trials in optuna's schema, in one transaction under the study lock.
 
     optuna's ``add_trials`` does ORM work per parameter and attribute (≈ 40 ms per 24-parameter
@@ -920,12 +954,13 @@ def _rdb_commit(storage, study_id: int, trials: list, budget: int | None) -> lis
                     if done is not None:
                         return done
                 n_eval = _rdb_count_evaluated(session, study_id)
-                k = len(trials) if budget is None else max(0, min(len(trials), budget - n_eval))
+                take = _positioned(trials, n_eval, at)
+                k = len(take) if budget is None else max(0, min(len(take), budget - n_eval))
                 if k == 0:
                     return []
                 n0 = int(session.execute(sa.select(sa.func.count()).select_from(T)
                                          .where(T.c.study_id == study_id)).scalar_one())
-                take = trials[:k]
+                take = take[:k]
                 _insert_rows(session, T, [
                     {"number": n0 + i, "study_id": study_id, "state": t.state,
                      "datetime_start": _utc_naive(t.datetime_start), "datetime_complete": _utc_naive(t.datetime_complete)}
@@ -1090,6 +1125,20 @@ def _rdb_claim(storage, study_id: int, n: int, make_record) -> list[int]:
         session.execute(sa.insert(A), [{"study_id": study_id, "key": f"{WORKER_KEY}{i}",
                                         "value_json": json.dumps(make_record(i))} for i in range(start, start + n)])
     return list(range(start, start + n))
+
+
+def _rdb_claim_key(storage, study_id: int, key: str, record: dict) -> dict | None:
+    import sqlalchemy as sa
+    from optuna.storages._rdb.storage import _create_scoped_session
+
+    A = _rdb_models().StudySystemAttributeModel.__table__
+    with _create_scoped_session(storage.scoped_session) as session:
+        _rdb_lock_study(session, study_id)
+        held = session.execute(sa.select(A.c.value_json).where(A.c.study_id == study_id, A.c.key == key)).scalar()
+        if held is not None:
+            return json.loads(held)
+        session.execute(sa.insert(A), [{"study_id": study_id, "key": key, "value_json": json.dumps(record)}])
+    return None
 
 
 def main(argv=None) -> int:

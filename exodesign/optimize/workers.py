@@ -69,6 +69,37 @@ def worker_seed(base_seed: int, index: int) -> int:
     return int(ss.generate_state(1, dtype=np.uint32)[0])
 
 
+#: The spawn-key stream of the deterministic mode's per-generation sampler seeds.
+GENERATION_STREAM = 0x67656E
+#: How the deterministic mode's sampler seed of each generation follows from the run's seed.
+GENERATION_SEED_DERIVATION = f"numpy.random.SeedSequence(seed, spawn_key=({GENERATION_STREAM:#x}, generation))"
+#: A chunk claimed by a worker on another host (or one whose liveness cannot be seen) and not
+#: stored after this long [s] — or after 10 × this worker's slowest chunk — is evaluated by a
+#: waiting worker as well (the first to store it wins; the results are identical).
+STEAL_AFTER_S = 30.0
+#: How often a worker waiting for the others' chunks looks at the storage [s].
+POLL_S = 0.005
+
+
+def generation_seed(base_seed: int, generation: int) -> int:
+    """The deterministic mode's sampler seed of ``generation`` (whoever proposes it) → uint32."""
+    ss = np.random.SeedSequence(int(base_seed) % (2 ** 63), spawn_key=(GENERATION_STREAM, int(generation)))
+    return int(ss.generate_state(1, dtype=np.uint32)[0])
+
+
+def deterministic_chunks(population_size: int, workers: int = 1) -> int:
+    """How many chunks a generation is cut into for the workers to claim: 8, or 2 per worker if
+    more than 4 were launched, never more than the population."""
+    return max(1, min(int(population_size), max(8, 2 * int(workers))))
+
+
+def chunk_bounds(B: int, n_chunks: int) -> list[tuple[int, int]]:
+    """Slots [start, stop) of each chunk of a generation of B designs (sizes differ by ≤ 1)."""
+    n = max(1, min(int(n_chunks), int(B)))
+    edges = [round(i * B / n) for i in range(n + 1)]
+    return [(edges[i], edges[i + 1]) for i in range(n)]
+
+
 # ---- the shared study --------------------------------------------------------------------------
 @dataclass
 class SharedStudy:
@@ -85,7 +116,7 @@ class SharedStudy:
 
 
 def open_shared_study(study, problem, url, *, create: bool, must_be_new: bool = False, seed=None, trials=None,
-                      record_budget: bool = False) -> SharedStudy:
+                      record_budget: bool = False, workers: int = 1) -> SharedStudy:
     """Open (or create) the study in a storage several processes share; check its design space.
 
     ``create``: create it if missing (a race between creators is settled by the storage);
@@ -111,6 +142,9 @@ def open_shared_study(study, problem, url, *, create: bool, must_be_new: bool = 
     base_seed = int(opt.seed if seed is None else seed)
     signature = _r._space_signature(problem)
     signature.update(algorithm=opt.algorithm, population_size=int(opt.population_size), seed=base_seed)
+    if opt.deterministic:
+        signature.update(deterministic=True, deterministic_chunks=deterministic_chunks(int(opt.population_size),
+                                                                                          workers))
     created = False
     notes = list(handle.notes)
     with _quiet_optuna():
@@ -145,7 +179,8 @@ def open_shared_study(study, problem, url, *, create: bool, must_be_new: bool = 
             logger.warning(msg)
             notes.append(msg)
         _r._check_signature(persistent, signature, n_obj, shown_url(url))
-        stored_seed = persistent.user_attrs["exodesign"].get("seed")
+        signature = dict(persistent.user_attrs["exodesign"])     # the creator's (its chunking, its seed)
+        stored_seed = signature.get("seed")
         if seed is None and stored_seed is not None:
             base_seed = int(stored_seed)          # the run's seed, not this copy of the study file's
     stored_budget = persistent.user_attrs.get(BUDGET_ATTR, {}).get("trials") if not created else None
@@ -272,51 +307,55 @@ def run_worker(study, problem, storage_url, *, index: int | None = None, seed: i
 
     bar = None
     status = "failed"
+    deterministic = bool(shared.signature.get("deterministic"))
     try:
-        take_in()
-        _r._warm_ga_sampler(sampler, work)
-        res.timings["setup"] = time.perf_counter() - t0
-        logger.info("worker %d (seed %d): study %r, %s, population %d, %d trial(s) stored, budget %s trials / %s s, "
-                    "storage %s", index, sampler_seed, shared.name, opt.algorithm, pop_size, state["n_eval"], budget,
-                    time_budget, shown_url(shared.url))
-        bar = _r.make_progress(progress, budget, initial=min(state["n_eval"], budget or 0), desc=f"{shared.name}#{index}")
-        while True:
-            if budget is not None and state["n_eval"] >= budget:
-                res.stopped_by = "trials"
-                break
-            if time_budget is not None and time.perf_counter() - t0 >= time_budget:
-                res.stopped_by = "time"
-                break
-            B = pop_size if budget is None else min(pop_size, budget - state["n_eval"])
-            gen = state["gen"]
-            before = state["n_eval"]
-            n_work = len(work.get_trials(deepcopy=False))
-            t_gen = time.perf_counter()
-            rec = _r._generation(work, problem, B, gen, variables, sizes, constraint_names, front, n_obj,
-                                 extra_attrs={"worker": index})
-            mine = work.get_trials(deepcopy=False)[n_work:]
-            t_commit = time.perf_counter()
-            res.timings["generate"] += t_commit - t_gen
-            numbers = store.commit(mine, budget)
-            res.timings["commit"] += time.perf_counter() - t_commit
-            own.update(numbers)
-            res.n_written += len(numbers)
-            res.n_dropped += len(mine) - len(numbers)
-            if len(numbers) < len(mine):
-                logger.info("worker %d: the budget filled while generation %d was evaluated; %d of its %d designs "
-                            "stored, %d dropped", index, gen, len(numbers), len(mine), len(mine) - len(numbers))
-            state["n_feasible"] += sum(_r._is_feasible(mine[i]) for i in range(len(numbers)))
+        if deterministic:
+            _deterministic_loop(study, problem, shared, index, res, budget, time_budget, t0, front, state, progress)
+        else:
             take_in()
-            state["gen"] = max(state["gen"], gen + 1)
-            record = GenerationRecord(generation=gen, evaluations=state["n_eval"] - before,
-                                      trials_total=state["n_eval"], feasible=rec["feasible"],
-                                      feasible_total=state["n_feasible"], hypervolume=front.hypervolume,
-                                      best=front.best, wall_s=time.perf_counter() - t0)
-            res.generations.append(record)
-            bar.update(record)
-            if len(numbers) < len(mine):
-                res.stopped_by = "trials"
-                break
+            _r._warm_ga_sampler(sampler, work)
+            res.timings["setup"] = time.perf_counter() - t0
+            logger.info("worker %d (seed %d): study %r, %s, population %d, %d trial(s) stored, budget %s trials / %s s, "
+                        "storage %s", index, sampler_seed, shared.name, opt.algorithm, pop_size, state["n_eval"], budget,
+                        time_budget, shown_url(shared.url))
+            bar = _r.make_progress(progress, budget, initial=min(state["n_eval"], budget or 0), desc=f"{shared.name}#{index}")
+            while True:
+                if budget is not None and state["n_eval"] >= budget:
+                    res.stopped_by = "trials"
+                    break
+                if time_budget is not None and time.perf_counter() - t0 >= time_budget:
+                    res.stopped_by = "time"
+                    break
+                B = pop_size if budget is None else min(pop_size, budget - state["n_eval"])
+                gen = state["gen"]
+                before = state["n_eval"]
+                n_work = len(work.get_trials(deepcopy=False))
+                t_gen = time.perf_counter()
+                rec = _r._generation(work, problem, B, gen, variables, sizes, constraint_names, front, n_obj,
+                                     extra_attrs={"worker": index})
+                mine = work.get_trials(deepcopy=False)[n_work:]
+                t_commit = time.perf_counter()
+                res.timings["generate"] += t_commit - t_gen
+                numbers = store.commit(mine, budget)
+                res.timings["commit"] += time.perf_counter() - t_commit
+                own.update(numbers)
+                res.n_written += len(numbers)
+                res.n_dropped += len(mine) - len(numbers)
+                if len(numbers) < len(mine):
+                    logger.info("worker %d: the budget filled while generation %d was evaluated; %d of its %d designs "
+                                "stored, %d dropped", index, gen, len(numbers), len(mine), len(mine) - len(numbers))
+                state["n_feasible"] += sum(_r._is_feasible(mine[i]) for i in range(len(numbers)))
+                take_in()
+                state["gen"] = max(state["gen"], gen + 1)
+                record = GenerationRecord(generation=gen, evaluations=state["n_eval"] - before,
+                                          trials_total=state["n_eval"], feasible=rec["feasible"],
+                                          feasible_total=state["n_feasible"], hypervolume=front.hypervolume,
+                                          best=front.best, wall_s=time.perf_counter() - t0)
+                res.generations.append(record)
+                bar.update(record)
+                if len(numbers) < len(mine):
+                    res.stopped_by = "trials"
+                    break
         status = "completed"
     except KeyboardInterrupt:
         status = "interrupted"
@@ -338,9 +377,204 @@ def run_worker(study, problem, storage_url, *, index: int | None = None, seed: i
             entry.update(res.record())
             entry["stopped_at"] = _now()
             store.set_worker_record(index, entry)
-    logger.info("worker %d: stored %d trial(s), dropped %d, study has %d, stopped by %s in %.1f s", index,
-                res.n_written, res.n_dropped, res.n_trials, res.stopped_by, res.wall_s)
+    _log_stop(res)
     return res
+
+
+def _log_stop(res: WorkerResult) -> None:
+    logger.info("worker %d: stored %d trial(s), dropped %d, study has %d, stopped by %s in %.1f s", res.index,
+                res.n_written, res.n_dropped, res.n_trials, res.stopped_by, res.wall_s)
+
+
+def _claimer_gone(record: dict | None) -> bool:
+    """Whether the worker that claimed a chunk is certainly gone: it runs on this host and its
+    process no longer exists (elsewhere only the wait tells)."""
+    if not record or record.get("host") != socket.gethostname():
+        return False
+    pid = int(record.get("pid", 0))
+    if pid == os.getpid():
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    except OSError:
+        return False
+    return False
+
+
+def _warm_deterministic(work, algorithm: str, pop_size: int, base_seed: int, dists: dict) -> None:
+    """Recompute NSGA-II/III's parent populations of a history read from the storage as the
+    generations that first needed them computed them: each with a fresh sampler seeded with
+    :func:`generation_seed` of that generation (NSGA-III's selection draws random numbers)."""
+    if algorithm not in ("nsga2", "nsga3"):
+        return
+    key = _r.make_sampler(algorithm, pop_size, 0, dists)._get_generation_key()
+    first: dict[int, int] = {}
+    for t in work.get_trials(deepcopy=False):
+        h = t.system_attrs.get(key)
+        if h is not None:
+            first[h] = min(first.get(h, 1 << 62), int(t.user_attrs.get("generation", 0)))
+    for h in sorted(first):
+        if h >= 1:
+            _r.make_sampler(algorithm, pop_size, generation_seed(base_seed, first[h]), dists) \
+                .get_parent_population(work, h)
+
+
+def _deterministic_loop(study, problem, shared: SharedStudy, index: int, res: WorkerResult, budget, time_budget,
+                        t0: float, front: _Front, state: dict, progress) -> None:
+    """The deterministic mode: one generation at a time, the same for any number of workers.
+
+    Generation g is proposed by every worker alike — the stored history of whole generations
+    (in storage order) and a sampler seeded with :func:`generation_seed` (g) — and cut into
+    chunks; a worker claims a chunk in the storage, evaluates it and stores it at its position in
+    the study's sequence of evaluated trials (:meth:`SharedStore.commit` with ``at``), so trials,
+    numbers and Pareto sets do not depend on how many workers ran or which of them evaluated
+    what. A worker that has nothing left to claim waits for the generation to be stored; a chunk
+    whose claimer is gone (this host: its process is dead; elsewhere: :data:`STEAL_AFTER_S`) it
+    evaluates itself."""
+    opt = study.optimizer
+    store = shared.store
+    pop_size = int(opt.population_size)
+    n_obj = len(problem.objective_names)
+    variables, sizes, dists = _r._search_space(problem)
+    constraint_names = list(problem.constraint_names)
+    n_chunks = int(shared.signature.get("deterministic_chunks") or deterministic_chunks(pop_size))
+    base_seed = shared.base_seed
+    with _quiet_optuna():
+        work = optuna.create_study(directions=["minimize"] * n_obj, sampler=optuna.samplers.RandomSampler())
+    ahead: list = []                 # evaluated trials stored at positions ≥ the current generation's start
+
+    def poll() -> None:
+        t_sync = time.perf_counter()
+        new, _ = store.new_trials()
+        ahead.extend(t for t in new if is_evaluated_trial(t))
+        res.timings["sync"] += time.perf_counter() - t_sync
+
+    poll()
+    whole = len(ahead) if budget is not None and len(ahead) >= budget else (len(ahead) // pop_size) * pop_size
+    if whole:
+        work.add_trials(ahead[:whole])
+        del ahead[:whole]
+    _warm_deterministic(work, opt.algorithm, pop_size, base_seed, dists)
+    history = work.get_trials(deepcopy=False)
+    front.add(np.asarray([t.values for t in history if _r._is_feasible(t)], dtype=float).reshape(-1, n_obj))
+    state.update(n_eval=whole, n_feasible=sum(_r._is_feasible(t) for t in history))
+    res.timings["setup"] = time.perf_counter() - t0
+    logger.info("worker %d (deterministic, %d chunks per generation): study %r, %s, population %d, %d trial(s) "
+                "stored, budget %s trials / %s s, storage %s", index, n_chunks, shared.name, opt.algorithm, pop_size,
+                whole, budget, time_budget, shown_url(shared.url))
+    bar = _r.make_progress(progress, budget, initial=min(whole, budget or 0), desc=f"{shared.name}#{index}")
+    slowest = 0.0
+    try:
+        while True:
+            a = state["n_eval"]
+            if budget is not None and a >= budget:
+                res.stopped_by = "trials"
+                break
+            if time_budget is not None and time.perf_counter() - t0 >= time_budget:
+                res.stopped_by = "time"
+                break
+            g = a // pop_size
+            B = pop_size if budget is None else min(pop_size, budget - a)
+            t_gen = time.perf_counter()
+            work.sampler = _r.make_sampler(opt.algorithm, pop_size, generation_seed(base_seed, g), dists)
+            asked, X, S = _r.propose(work, B, variables, sizes)
+            told: set[int] = set()              # slots told in the working copy
+            mine: set[int] = set()              # of them, evaluated here
+            outcomes: dict[int, dict] = {}
+            chunks = chunk_bounds(B, n_chunks)
+            claimed: dict[int, dict | None] = {}          # chunk → its claimer's record (None: this worker)
+            waiting_since: dict[int, float] = {}
+            n_mine_stored = 0
+
+            def absorb() -> None:
+                poll()
+                for j in range(min(len(ahead), B)):
+                    if j not in told:
+                        outcomes[j] = _r.stored_outcome(ahead[j], constraint_names)
+                        _r.apply_outcome(work, asked[j], outcomes[j])
+                        told.add(j)
+
+            def evaluate(c: int) -> None:
+                nonlocal slowest
+                lo, hi = chunks[c]
+                slots = [j for j in range(lo, hi) if j not in told]
+                if not slots:
+                    return
+                t_eval = time.perf_counter()
+                idx = np.asarray(slots)
+                got = _r.evaluate_outcomes(problem, X[idx], None if S is None else S[idx], g, constraint_names,
+                                           n_obj, {"worker": index})
+                for j, o in zip(slots, got):
+                    outcomes[j] = o
+                    _r.apply_outcome(work, asked[j], o)
+                    told.add(j)
+                    mine.add(j)
+                slowest = max(slowest, time.perf_counter() - t_eval)
+
+            def flush() -> None:
+                nonlocal n_mine_stored
+                absorb()
+                s0 = len(ahead)
+                run = []
+                while s0 + len(run) < B and s0 + len(run) in mine:
+                    run.append(s0 + len(run))
+                if not run:
+                    return
+                t_commit = time.perf_counter()
+                trials = work.get_trials(deepcopy=False)
+                numbers = store.commit([trials[a + j] for j in run], budget, at=a + s0)
+                res.timings["commit"] += time.perf_counter() - t_commit
+                res.n_written += len(numbers)
+                n_mine_stored += len(numbers)
+                absorb()
+
+            while True:
+                absorb()
+                if len(ahead) >= B:
+                    break
+                todo = [c for c in (np.arange(len(chunks)) + index) % len(chunks)
+                        if c not in claimed and chunks[c][1] > len(ahead)]
+                took = False
+                for c in todo:
+                    holder = store.claim(f"{g}:{c}", _worker_record(index, worker_seed(base_seed, index), base_seed))
+                    claimed[c] = holder
+                    if holder is None:
+                        evaluate(c)
+                        flush()
+                        took = True
+                        break
+                if took:
+                    continue
+                flush()
+                if len(ahead) >= B:
+                    break
+                gap = next(c for c, (lo, hi) in enumerate(chunks) if lo <= len(ahead) < hi)
+                since = waiting_since.setdefault(gap, time.monotonic())
+                if len(ahead) not in told and (_claimer_gone(claimed.get(gap)) or time.monotonic() - since
+                                               >= max(STEAL_AFTER_S, 10 * slowest)):
+                    logger.warning("worker %d: chunk %d of generation %d (claimed by worker %s) is not stored; "
+                                   "evaluating it here", index, gap, g, (claimed.get(gap) or {}).get("index"))
+                    evaluate(gap)
+                    flush()
+                    continue
+                time.sleep(POLL_S)
+            del ahead[:B]
+            res.n_dropped += len(mine) - n_mine_stored
+            history = work.get_trials(deepcopy=False)[a:a + B]
+            feasible = [t for t in history if _r._is_feasible(t)]
+            front.add(np.asarray([t.values for t in feasible], dtype=float).reshape(-1, n_obj))
+            state["n_eval"] = a + B
+            state["n_feasible"] += len(feasible)
+            res.timings["generate"] += time.perf_counter() - t_gen
+            record = GenerationRecord(generation=g, evaluations=B, trials_total=a + B, feasible=len(feasible),
+                                      feasible_total=state["n_feasible"], hypervolume=front.hypervolume,
+                                      best=front.best, wall_s=time.perf_counter() - t0)
+            res.generations.append(record)
+            bar.update(record)
+    finally:
+        bar.close()
 
 
 def _set_threads(threads: int) -> None:
@@ -410,7 +644,8 @@ def run_workers(study, problem, run_dir, *, storage_url=None, workers: int = 1, 
         info = read_run_json(run_dir)
         url, embedded = run_storage_url(run_dir, info, name, storage_url or study.storage, resume)
         shared = open_shared_study(study, problem, url, create=not resume, must_be_new=not resume, seed=seed,
-                                   trials=trials if trials is not None else opt.trials, record_budget=True)
+                                   trials=trials if trials is not None else opt.trials, record_budget=True,
+                                   workers=workers)
         base_seed = shared.base_seed
         budget = shared.budget
         time_budget = opt.time_budget_s if time_budget_s is None else float(time_budget_s)
@@ -425,7 +660,9 @@ def run_workers(study, problem, run_dir, *, storage_url=None, workers: int = 1, 
                    "trials_done": resumed_from, "status": "running", "notes": list(shared.notes)}
         info = _r._run_info(info, name, url, embedded, opt.algorithm, int(opt.population_size), base_seed, budget,
                             time_budget)
-        info.update(mode="workers", seed_derivation=SEED_DERIVATION)
+        det = bool(shared.signature.get("deterministic"))
+        info.update(mode="workers", deterministic=det,
+                    seed_derivation=GENERATION_SEED_DERIVATION if det else SEED_DERIVATION)
         info["sessions"].append(session)
         info.update(status="running", trials_done=resumed_from, stopped_at=None)
         write_run_json(run_dir, info)
@@ -581,15 +818,16 @@ def _progress_counter(shared: SharedStudy):
     return count
 
 
-def workers_mode(run_dir, storage_url, workers: int | None, resume: bool) -> int | None:
+def workers_mode(run_dir, storage_url, workers: int | None, resume: bool, deterministic: bool = False) -> int | None:
     """How many workers ``exodesign optimize`` should start, or None for the single-process runner.
 
-    ``--workers N`` → N; an RDB storage (``--storage postgresql://…`` or the study's ``storage``) →
-    1 (so other hosts can join with ``exodesign worker``); ``--resume`` of a run started with
-    workers → 1; otherwise (the embedded journal, no ``--workers``) None: ``run_study``."""
+    ``--workers N`` → N; the deterministic mode or an RDB storage (``--storage postgresql://…`` or
+    the study's ``storage``) → 1 (so other hosts can join with ``exodesign worker``); ``--resume``
+    of a run started with workers → 1; otherwise (the embedded journal, no ``--workers``) None:
+    ``run_study``."""
     if workers is not None:
         return int(workers)
-    if is_shared_url(storage_url):
+    if deterministic or is_shared_url(storage_url):
         return 1
     if resume:
         try:

@@ -19,7 +19,8 @@ import sys
 def _study_and_problem(a):
     from tests.optimize._synthetic import SyntheticProblem, synthetic_study
 
-    return (synthetic_study(name=a.name, population_size=a.pop, trials=a.trials, seed=a.seed, algorithm=a.algorithm),
+    return (synthetic_study(name=a.name, population_size=a.pop, trials=a.trials, seed=a.seed, algorithm=a.algorithm,
+                            deterministic=a.deterministic),
             SyntheticProblem(n_var=a.n_var, delay_s=a.delay, hang_flag=a.hang_flag, hang_after=a.hang_after))
 
 
@@ -38,6 +39,7 @@ def main(argv=None) -> int:
     ap.add_argument("--n-var", type=int, default=6)
     ap.add_argument("--name", default="t")
     ap.add_argument("--resume", action="store_true")
+    ap.add_argument("--deterministic", action="store_true")
     ap.add_argument("--partial", action="store_true")
     ap.add_argument("--wait-stdin", action="store_true", help="die-holding-lock, hammer: wait for a line on stdin first")
     ap.add_argument("--hang-flag", default=None, help="the first worker past --hang-after calls hangs (pid → file)")
