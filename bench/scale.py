@@ -1,7 +1,7 @@
 """Scaling: designs per second with 1, 2 and 4 workers on one study, and evaluator cost per population size.
 
 Run by hand: ``python bench/scale.py [--designs 4000] [--population 100] [--workers 1,2,4]
-[--subjects 10,100,1000] [--postgres URL | --no-postgres]``. Prints details, then ONE JSON object
+[--subjects 10,100,1000] [--modes free,deterministic] [--postgres URL | --no-postgres]``. Prints details, then ONE JSON object
 on its last line:
 
 * ``journal``: ``{"1": designs/s, "2": …, "4": …}`` — :func:`exodesign.optimize.workers.run_workers`
@@ -15,6 +15,9 @@ on its last line:
   ``us_per_design_subject`` (per design and gait cycle) of one ``problem.evaluate`` call on
   ``--population`` designs (best of 3, after a warm-up) — linear growth means a constant
   ``us_per_design_subject``;
+* ``deterministic`` (with ``--modes free,deterministic``): ``{"journal": {...}, "postgres": {...}}``,
+  the same runs in the deterministic mode (``optimizer.deterministic``), and ``deterministic_cost``:
+  free rate / deterministic rate per storage and worker count;
 * ``cpu_cores``, ``designs``, ``population_size``, ``subjects``.
 
 Workers beyond the number of cores share them: on a 2-core machine 4 workers cannot be faster
@@ -118,7 +121,7 @@ def evaluator_cost(n: int, population_size: int) -> dict:
         best = min(best, time.perf_counter() - t)
     out = {"subjects": int(subjects), "s_per_call": round(best, 5), "s_per_design": best / population_size,
            "us_per_design_subject": round(1e6 * best / population_size / subjects, 3)}
-    print(f"evaluator: population of {n:5d} subjects ({n} walking + {n} running = {subjects} gait cycles): "
+    print(f"evaluator: {n:5d} subjects resampled per gait ({subjects} gait cycles searched, the held-out share aside): "
           f"{best * 1e3:8.1f} ms per {population_size} designs, {out['us_per_design_subject']:.2f} µs per design·cycle",
           flush=True)
     return out
@@ -132,7 +135,9 @@ def main(argv=None):
     ap.add_argument("--subjects", default="10,100,1000", help="population sizes for the evaluator cost (per gait)")
     ap.add_argument("--postgres", default=os.environ.get("EXODESIGN_BENCH_POSTGRES_URL"))
     ap.add_argument("--no-postgres", action="store_true")
+    ap.add_argument("--modes", default="free", help="free, deterministic or both (comma-separated)")
     args = ap.parse_args(argv)
+    modes = args.modes.split(",")
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     counts = [int(x) for x in args.workers.split(",")]
     study = default_study(args.designs, args.population)
@@ -145,26 +150,39 @@ def main(argv=None):
     root = Path(tempfile.mkdtemp(prefix="exodesign-scale-"))
     out = {"cpu_cores": os.cpu_count(), "designs": args.designs, "population_size": args.population,
            "subjects": subjects, "journal": {}, "postgres": None, "evaluator": {}}
+    studies = {m: study.model_copy(update={"optimizer": study.optimizer.model_copy(
+        update={"deterministic": m == "deterministic"})}) for m in modes}
+    found = {m: {"journal": {}, "postgres": None} for m in modes}
     try:
-        for w in counts:
-            out["journal"][str(w)] = rate(study, problem, w, None, root, "journal")
+        for m in modes:
+            for w in counts:
+                found[m]["journal"][str(w)] = rate(studies[m], problem, w, None, root, f"journal-{m}")
         pg = contextlib.nullcontext(args.postgres) if args.postgres or args.no_postgres else throwaway_postgres()
         with pg as url:
             if url and not args.no_postgres:
-                out["postgres"] = {}
-                for w in counts:
-                    import sqlalchemy as sa
+                import sqlalchemy as sa
 
-                    db = f"scale_{w}_{os.getpid()}"
-                    eng = sa.create_engine(url, isolation_level="AUTOCOMMIT")
-                    with eng.connect() as c:
-                        c.execute(sa.text(f'DROP DATABASE IF EXISTS "{db}"'))
-                        c.execute(sa.text(f'CREATE DATABASE "{db}"'))
-                    eng.dispose()
-                    out["postgres"][str(w)] = rate(study, problem, w, url.rsplit("/", 1)[0] + "/" + db, root,
-                                                   "postgres")
+                for m in modes:
+                    found[m]["postgres"] = {}
+                    for w in counts:
+                        db = f"scale_{m}_{w}_{os.getpid()}"
+                        eng = sa.create_engine(url, isolation_level="AUTOCOMMIT")
+                        with eng.connect() as c:
+                            c.execute(sa.text(f'DROP DATABASE IF EXISTS "{db}"'))
+                            c.execute(sa.text(f'CREATE DATABASE "{db}"'))
+                        eng.dispose()
+                        found[m]["postgres"][str(w)] = rate(studies[m], problem, w,
+                                                            url.rsplit("/", 1)[0] + "/" + db, root, f"postgres-{m}")
             else:
                 print("postgres: no server (give --postgres URL or install Debian's postgresql)")
+        if "free" in found:
+            out.update(found["free"])
+        if "deterministic" in found:
+            out["deterministic"] = found["deterministic"]
+            if "free" in found:
+                out["deterministic_cost"] = {
+                    kind: {w: round(found["free"][kind][w] / r, 2) for w, r in found["deterministic"][kind].items()}
+                    for kind in ("journal", "postgres") if found["free"][kind] and found["deterministic"][kind]}
     finally:
         shutil.rmtree(root, ignore_errors=True)
     for n in [int(x) for x in args.subjects.split(",")]:

@@ -9,6 +9,7 @@ Exit codes: 0 done; 2 usage error or invalid input (a one-line message naming fi
 from __future__ import annotations
 
 import fnmatch
+import os
 import shlex
 import shutil
 import sys
@@ -29,6 +30,14 @@ POPULATION_NAMES = ("default", "all", "wbds", "lencioni", "fukuchi")
 def _fail(message: str, code: int = EXIT_INVALID):
     click.echo(f"error: {message}", err=True)
     sys.exit(code)
+
+
+def _io_why(e: OSError) -> str:
+    """``ENOSPC: No space left on device: <file>`` for an OSError."""
+    import errno
+
+    name = errno.errorcode.get(e.errno or 0, "")
+    return ": ".join(x for x in (name, e.strerror or str(e), str(e.filename) if e.filename else "") if x)
 
 
 def _select_subjects(gaitset, patterns, source="--subjects"):
@@ -311,13 +320,33 @@ def _run_dir(study, folder: Path, out):
     return Path("runs") / study.name
 
 
-def _remove_unused_run_dir(run_dir: Path) -> None:
+def _first_missing(path: Path) -> Path | None:
+    """The outermost folder of ``path`` that does not exist yet (what creating it would create)."""
+    path = Path(os.path.abspath(path))
+    missing = None
+    while not path.exists() and path != path.parent:
+        missing, path = path, path.parent
+    return missing
+
+
+def _remove_unused_run_dir(run_dir: Path, created: Path | None) -> None:
     """Remove a run folder this command created if the run never started (no run record, no
-    stored trial): a failed start leaves nothing behind."""
+    stored trial), and the empty parents it created with it (``runs/``): a failed start leaves
+    nothing behind."""
     journal = run_dir / "study.journal"
     if (run_dir / "run.json").exists() or (journal.exists() and journal.stat().st_size > 0):
         return
     shutil.rmtree(run_dir, ignore_errors=True)
+    if created is None:
+        return
+    here = Path(os.path.abspath(run_dir)).parent
+    top = Path(os.path.abspath(created))
+    while here != top.parent and (here == top or top in here.parents):
+        try:
+            here.rmdir()                     # only when empty
+        except OSError:
+            break
+        here = here.parent
 
 
 @cli.command()
@@ -346,14 +375,14 @@ def optimize(study_file, out, resume, overwrite, seed, trials, storage_url, work
     import matplotlib
 
     matplotlib.use("Agg")
-    run_dir, created = None, False
+    run_dir, created = None, None
     try:
         study, folder, problem = _load_study(study_file)
         run_dir = _run_dir(study, folder, out)
         require_folder_path(run_dir)
-        created = not run_dir.exists()
+        created = _first_missing(run_dir)
         from .optimize.runner import run_study
-        from .optimize.run_folder import check_run_folder, clear_run_folder
+        from .optimize.run_folder import check_run_folder, clear_run_folder, started_but_empty
         from .optimize.storage import stored_url
         from .optimize.workers import run_workers, workers_mode
         from .report.optimize_report import write_resolved_study, write_run_folder
@@ -371,6 +400,9 @@ def optimize(study_file, out, resume, overwrite, seed, trials, storage_url, work
                          field="--out" if out is not None or not study.output else "output")
         if overwrite and run_dir.exists():
             clear_run_folder(run_dir)            # the previous run's own files; nothing else
+        if resume and url is None and started_but_empty(run_dir, study.name):
+            click.echo(f"{run_dir}: the run was stopped before it stored anything; starting it", err=True)
+            resume = False
         overrides = {k: v for k, v in (("trials", trials), ("seed", seed),
                                        ("deterministic", True if deterministic else None)) if v is not None}
         if overrides:      # the study as searched: the report and the resolved file show the budget and seed used
@@ -380,6 +412,8 @@ def optimize(study_file, out, resume, overwrite, seed, trials, storage_url, work
             make_folder(run_dir, "--out" if out is not None or not study.output else "output")
             write_resolved_study(run_dir, study, study_file)
         n_workers = workers_mode(run_dir, url, workers, resume, deterministic=study.optimizer.deterministic)
+        resume_cmd = " ".join(shlex.quote(a) for a in ["exodesign", "optimize", str(study_file), "--out",
+                                                        str(run_dir), "--resume"])
         try:
             if n_workers is None:
                 result = run_study(study, problem, run_dir, storage_url=url, resume=resume, seed=seed_used,
@@ -390,6 +424,9 @@ def optimize(study_file, out, resume, overwrite, seed, trials, storage_url, work
         except KeyboardInterrupt:
             click.echo(f"interrupted: finished trials are stored in {run_dir}; continue with --resume", err=True)
             sys.exit(EXIT_INTERRUPTED)
+        except OSError as e:
+            _fail(f"{run_dir}: the run stopped: cannot write ({_io_why(e)}); every generation stored before is "
+                  f"kept — fix it, then `{resume_cmd}`")
         try:
             write_run_folder(run_dir, study, study_file, problem, result.study, seed=seed_used,
                              storage_url=result.storage_url, command=cmd, status="completed")
@@ -397,9 +434,12 @@ def optimize(study_file, out, resume, overwrite, seed, trials, storage_url, work
             click.echo(f"interrupted while writing the results: every trial is stored in {run_dir}; write them "
                        f"with `exodesign report {shlex.quote(str(run_dir))}`", err=True)
             sys.exit(EXIT_INTERRUPTED)
+        except OSError as e:
+            _fail(f"{run_dir}: cannot write the results ({_io_why(e)}); all {result.n_trials} trials are stored — "
+                  f"free space or fix the folder, then `exodesign report {shlex.quote(str(run_dir))}`")
     except ExodesignError as e:
-        if created:
-            _remove_unused_run_dir(run_dir)
+        if created is not None:
+            _remove_unused_run_dir(run_dir, created)
         _fail(str(e))
     click.echo(f"{result.n_trials} trials, {result.n_feasible} feasible; wrote {run_dir}")
     if result.n_feasible == 0:
@@ -445,6 +485,9 @@ def report(run_dir):
     except KeyboardInterrupt:
         click.echo(f"interrupted: the storage of {run_dir} is untouched; run the same command again", err=True)
         sys.exit(EXIT_INTERRUPTED)
+    except OSError as e:
+        _fail(f"{run_dir}: cannot write the results ({_io_why(e)}); the storage is untouched — free space or fix "
+              "the folder, then run the same command again")
     except ExodesignError as e:
         _fail(str(e))
     click.echo(f"wrote the report of {run_dir}")
@@ -577,6 +620,8 @@ def main(argv=None):
         sys.exit(EXIT_INTERRUPTED)
     except ExodesignError as e:  # pragma: no cover - commands catch their own
         _fail(str(e))
+    except OSError as e:                 # a disk that filled, a folder that turned read-only, …
+        _fail(f"cannot write or read ({_io_why(e)})")
     sys.exit(code if isinstance(code, int) else 0)
 
 

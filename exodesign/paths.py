@@ -72,3 +72,52 @@ def make_folder(path, field: str = "--out") -> None:
         Path(path).mkdir(parents=True, exist_ok=True)
     except OSError as e:
         raise InputError(str(path), field, f"cannot create the folder ({e.strerror or type(e).__name__})") from None
+
+
+# ---- temporary names of atomic writes, and what a killed writer left -----------------------------
+def temp_path(path, kind: str = "tmp") -> Path:
+    """``.<name>.<kind>-<pid>`` next to ``path``: the temporary name of an atomic write (``tmp``: a
+    file, ``partial``: a folder being written, ``old``: the folder it replaces)."""
+    path = Path(path)
+    return path.with_name(f".{path.name}.{kind}-{os.getpid()}")
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:          # another user's process
+        return True
+    return True
+
+
+def remove_stale(path) -> list[str]:
+    """Clear what a writer of ``path`` that was killed mid-write left next to it (its process is
+    gone): temporary files and folders are removed; an ``old`` folder is put back as ``path`` when
+    the kill came between moving the old folder aside and moving the new one in, else removed.
+    Returns the names it handled."""
+    import re
+    import shutil
+
+    path = Path(path)
+    parent = path.parent
+    if not parent.is_dir():
+        return []
+    pattern = re.compile(rf"^\.{re.escape(path.name)}\.(tmp|partial|old)-(\d+)$")
+    done = []
+    for p in sorted(parent.iterdir()):
+        m = pattern.match(p.name)
+        if not m or int(m.group(2)) == os.getpid() or _pid_alive(int(m.group(2))):
+            continue
+        try:
+            if m.group(1) == "old" and not path.exists() and not path.is_symlink():
+                p.rename(path)
+            elif p.is_dir() and not p.is_symlink():
+                shutil.rmtree(p)
+            else:
+                p.unlink()
+            done.append(p.name)
+        except OSError:
+            continue
+    return done

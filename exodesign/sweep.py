@@ -206,8 +206,14 @@ def _optimize_height(study_h, problem_h, run_dir: Path, marker: dict, plan: str,
     if not (run_dir / "study.resolved.yaml").exists():
         write_resolved_study(run_dir, study_h, None)
     seed_used = study_h.optimizer.seed if seed is None else seed
-    res = run_study(study_h, problem_h, run_dir, resume=(plan == "resume"), seed=seed_used, trials=trials,
-                    progress=False)
+    if study_h.optimizer.deterministic:      # the deterministic mode's generation-synchronous loop, one process
+        from .optimize.workers import run_workers
+
+        res = run_workers(study_h, problem_h, run_dir, workers=1, resume=(plan == "resume"), seed=seed_used,
+                          trials=trials, progress=False)
+    else:
+        res = run_study(study_h, problem_h, run_dir, resume=(plan == "resume"), seed=seed_used, trials=trials,
+                        progress=False)
     write_run_folder(run_dir, study_h, None, problem_h, res.study, seed=seed_used, storage_url=res.storage_url,
                      command=command, status="completed", make_figures=make_figures, extra_metadata=extra)
     return time.perf_counter() - t0

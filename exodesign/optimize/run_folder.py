@@ -116,6 +116,15 @@ def check_run_folder(run_dir, study_name: str, *, resume: bool = False, overwrit
         raise InputError(str(run_dir), field, "give --resume or --overwrite, not both")
 
 
+def started_but_empty(run_dir, study_name: str) -> bool:
+    """A run folder of ``study_name`` whose run was stopped before it stored anything: its
+    resolved study is there, no run record, no (or an empty) embedded journal."""
+    run_dir = Path(run_dir)
+    journal = run_dir / "study.journal"
+    return (run_folder_study(run_dir) == study_name and not (run_dir / "run.json").exists()
+            and (not journal.exists() or journal.stat().st_size == 0))
+
+
 def clear_run_folder(run_dir) -> list[str]:
     """Remove the files a run wrote (for ``--overwrite``); everything else stays. Returns what went."""
     run_dir = Path(run_dir)

@@ -55,6 +55,7 @@ from optuna.storages import BaseStorage, JournalStorage
 from optuna.storages.journal import BaseJournalBackend, JournalFileSymlinkLock
 
 from ..errors import ExodesignError
+from ..paths import remove_stale, temp_path
 
 logger = logging.getLogger("exodesign.optimize")
 
@@ -723,7 +724,8 @@ def write_run_json(run_dir, data: dict) -> None:
 
     A failed write leaves the previous ``run.json`` as it was (and no temp file)."""
     p = Path(run_dir) / RUN_JSON
-    tmp = p.with_name(f"{p.name}.{os.getpid()}.tmp")
+    remove_stale(p)
+    tmp = temp_path(p)
     try:
         with open(tmp, "w") as f:
             f.write(json.dumps(data, indent=2, default=str) + "\n")

@@ -77,8 +77,8 @@ GENERATION_SEED_DERIVATION = f"numpy.random.SeedSequence(seed, spawn_key=({GENER
 #: stored after this long [s] — or after 10 × this worker's slowest chunk — is evaluated by a
 #: waiting worker as well (the first to store it wins; the results are identical).
 STEAL_AFTER_S = 30.0
-#: How often a worker waiting for the others' chunks looks at the storage [s].
-POLL_S = 0.005
+#: How often a worker waiting for the others' chunks looks at the storage [s]: journal, database.
+POLL_S = {"journal": 0.005, "rdb": 0.02}
 
 
 def generation_seed(base_seed: int, generation: int) -> int:
@@ -87,10 +87,11 @@ def generation_seed(base_seed: int, generation: int) -> int:
     return int(ss.generate_state(1, dtype=np.uint32)[0])
 
 
-def deterministic_chunks(population_size: int, workers: int = 1) -> int:
-    """How many chunks a generation is cut into for the workers to claim: 8, or 2 per worker if
-    more than 4 were launched, never more than the population."""
-    return max(1, min(int(population_size), max(8, 2 * int(workers))))
+def deterministic_chunks(population_size: int, workers: int = 1, shared_storage: bool = False) -> int:
+    """How many chunks a generation is cut into for the workers to claim: 2 per launched worker —
+    at least 2 on a journal (one host), at least 8 on a database (other hosts may join) — never
+    more than the population. Each chunk costs a claim and a commit."""
+    return max(1, min(int(population_size), max(8 if shared_storage else 2, 2 * int(workers))))
 
 
 def chunk_bounds(B: int, n_chunks: int) -> list[tuple[int, int]]:
@@ -143,8 +144,8 @@ def open_shared_study(study, problem, url, *, create: bool, must_be_new: bool = 
     signature = _r._space_signature(problem)
     signature.update(algorithm=opt.algorithm, population_size=int(opt.population_size), seed=base_seed)
     if opt.deterministic:
-        signature.update(deterministic=True, deterministic_chunks=deterministic_chunks(int(opt.population_size),
-                                                                                          workers))
+        signature.update(deterministic=True, deterministic_chunks=deterministic_chunks(
+            int(opt.population_size), workers, shared_storage=handle.kind == "rdb"))
     created = False
     notes = list(handle.notes)
     with _quiet_optuna():
@@ -534,8 +535,8 @@ def _deterministic_loop(study, problem, shared: SharedStudy, index: int, res: Wo
                 absorb()
                 if len(ahead) >= B:
                     break
-                todo = [c for c in (np.arange(len(chunks)) + index) % len(chunks)
-                        if c not in claimed and chunks[c][1] > len(ahead)]
+                todo = [int(c) for c in (np.arange(len(chunks)) + index) % len(chunks)
+                        if int(c) not in claimed and chunks[int(c)][1] > len(ahead)]
                 took = False
                 for c in todo:
                     holder = store.claim(f"{g}:{c}", _worker_record(index, worker_seed(base_seed, index), base_seed))
@@ -559,7 +560,7 @@ def _deterministic_loop(study, problem, shared: SharedStudy, index: int, res: Wo
                     evaluate(gap)
                     flush()
                     continue
-                time.sleep(POLL_S)
+                time.sleep(POLL_S.get(shared.handle.kind, 0.02))
             del ahead[:B]
             res.n_dropped += len(mine) - n_mine_stored
             history = work.get_trials(deepcopy=False)[a:a + B]
@@ -588,18 +589,32 @@ def _set_threads(threads: int) -> None:
 
 # ---- N workers on this host, and the run folder --------------------------------------------------
 def _child(conn, kwargs) -> None:
-    """A worker process (forked by :func:`run_workers`): run, send the WorkerResult back."""
+    """A worker process (forked by :func:`run_workers`): run, send the WorkerResult back.
+
+    A launcher that is gone (killed) cannot be told: the worker says so in one log line and exits
+    normally — every trial it evaluated up to the budget is in the storage."""
     signal.signal(signal.SIGTERM, signal.default_int_handler)   # terminate() → KeyboardInterrupt → clean exit
+    logging.raiseExceptions = False          # a closed stderr must not turn a log line into a traceback
+    index = kwargs.get("index")
+
+    def send(msg) -> None:
+        try:
+            conn.send(msg)
+        except (BrokenPipeError, ConnectionResetError, EOFError, OSError):
+            logger.warning("worker %s: the launcher is gone (killed?); what this worker evaluated is stored — "
+                           "`exodesign optimize … --resume` or `exodesign report` finishes the run folder", index)
+
     try:
         res = run_worker(**kwargs)
-        conn.send(res)
+        send(res)
     except KeyboardInterrupt:
-        conn.send(("interrupted", None))
+        send(("interrupted", None))
     except BaseException as e:  # noqa: BLE001
-        conn.send(("failed", f"{type(e).__name__}: {e}"[:1000]))
-        logger.error("worker %s failed: %s: %s", kwargs.get("index"), type(e).__name__, e)
+        logger.error("worker %s failed: %s: %s", index, type(e).__name__, e)
+        send(("failed", f"{type(e).__name__}: {e}"[:1000]))
     finally:
-        conn.close()
+        with contextlib.suppress(OSError):
+            conn.close()
 
 
 def _mp_context():
@@ -709,6 +724,11 @@ def run_workers(study, problem, run_dir, *, storage_url=None, workers: int = 1, 
                                f"trials): {'; '.join(notes[-len(failures):]) if failures else 'see run.json'}; "
                                "resume with --resume")
         gens = sorted((g for r in results for g in r.generations), key=lambda g: g.wall_s)
+        if det:                          # every worker records every generation: keep the first record of each
+            firsts: dict[int, GenerationRecord] = {}
+            for g in gens:
+                firsts.setdefault(g.generation, g)
+            gens = sorted(firsts.values(), key=lambda g: g.generation)
         logger.info("%s: %d trial(s) (%d feasible) in %.1f s with %d worker(s), stopped by %s", run_dir, n_done,
                     n_feasible, wall, workers, stopped_by)
         return RunResult(study_name=name, storage_url=url, study=result_study, n_trials=n_done, n_feasible=n_feasible,

@@ -23,6 +23,7 @@ import pandas as pd
 import yaml
 
 from ..errors import InputError
+from ..paths import remove_stale, temp_path
 from ..geometry import MUSCLE_NAMES, Design
 from ..optimize import pareto as P
 from ..optimize.run_folder import is_run_design_file, is_run_figure_file
@@ -50,10 +51,16 @@ METADATA_FORMAT = "exodesign-optimize-run/1"
 def _atomic(path: Path, write) -> str:
     """Call ``write(tmp_path)`` then rename the temporary file onto ``path``; returns the name."""
     path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    remove_stale(path)
+    tmp = temp_path(path)
     try:
         write(tmp)
         os.replace(tmp, path)
+    except OSError as e:
+        tmp.unlink(missing_ok=True)
+        if e.errno:              # name the file (a writer library's message may name neither it nor the cause)
+            raise OSError(e.errno, os.strerror(e.errno), str(path)) from None
+        raise
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise

@@ -11,7 +11,7 @@ from importlib import metadata
 from pathlib import Path
 
 from ..errors import InputError
-from ..paths import require_folder_path
+from ..paths import remove_stale, require_folder_path, temp_path
 
 
 def check_out_folder(out, overwrite: bool = False) -> Path:
@@ -44,7 +44,8 @@ def atomic_directory(out, overwrite: bool = False, ours=None):
     """
     shown = str(out)
     out = check_out_folder(out, overwrite)
-    tmp = out.parent / f".{out.name}.partial-{os.getpid()}"
+    remove_stale(out)                       # what a writer killed mid-swap left
+    tmp = temp_path(out, "partial")
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
         if tmp.exists():
@@ -57,7 +58,7 @@ def atomic_directory(out, overwrite: bool = False, ours=None):
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
-    old = out.parent / f".{out.name}.old-{os.getpid()}"
+    old = temp_path(out, "old")
     moved = False
     if ours is not None and out.is_dir():
         for p in list(out.iterdir()):

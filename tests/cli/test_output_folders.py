@@ -146,3 +146,33 @@ def test_resume_report_and_overwrite_keep_a_users_files_in_a_run_folder(tmp_path
     other = Path(__file__).resolve().parents[2] / "studies" / "running_only.yaml"
     r = run_cli("optimize", other, "--out", run, "--trials", "10", "--overwrite")
     assert_one_line_error(r, "holds a run of study 'walking_only', not 'running_only'")
+
+
+def test_a_failed_start_leaves_no_folder_behind(tmp_path):
+    """The storage cannot be opened: one line, exit 2, and neither runs/<name> nor runs/ remain."""
+    r = run_cli("optimize", STUDY, "--trials", "10", "--storage", "postgresql://nobody@127.0.0.1:1/none", cwd=tmp_path)
+    assert_one_line_error(r, "postgresql://nobody@127.0.0.1:1/none")
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+    # a parent that existed before stays, with what it held
+    (tmp_path / "runs").mkdir()
+    (tmp_path / "runs" / "keep.txt").write_text("mine\n")
+    r = run_cli("optimize", STUDY, "--trials", "10", "--storage", "postgresql://nobody@127.0.0.1:1/none", cwd=tmp_path)
+    assert r.returncode == 2
+    assert sorted(p.name for p in (tmp_path / "runs").iterdir()) == ["keep.txt"]
+
+
+def test_resume_of_a_run_stopped_before_it_stored_anything_starts_it(tmp_path):
+    """Killed between writing study.resolved.yaml and the first trial: --resume starts the run."""
+    from exodesign.optimize.run_folder import started_but_empty
+    from exodesign.report.optimize_report import write_resolved_study
+    from exodesign.study import load_study
+
+    study, _ = load_study(STUDY)
+    run = tmp_path / "run"
+    run.mkdir()
+    write_resolved_study(run, study, STUDY)
+    assert started_but_empty(run, study.name) and not started_but_empty(run, "other")
+    r = run_cli("optimize", STUDY, "--out", run, "--trials", "20", "--quiet", "--resume")
+    assert r.returncode in (0, 3), r.stderr
+    assert "stopped before it stored anything; starting it" in r.stderr
+    assert (run / "run.json").is_file() and not started_but_empty(run, study.name)

@@ -110,4 +110,5 @@ def test_generation_seeds_and_chunks():
             assert all(b[1] == c[0] for b, c in zip(bounds, bounds[1:]))
             sizes = [hi - lo for lo, hi in bounds]
             assert min(sizes) >= 1 and max(sizes) - min(sizes) <= 1
-    assert deterministic_chunks(100) == 8 and deterministic_chunks(100, 6) == 12 and deterministic_chunks(5) == 5
+    assert deterministic_chunks(100) == 2 and deterministic_chunks(100, 4) == 8 and deterministic_chunks(100, 6) == 12
+    assert deterministic_chunks(100, 1, shared_storage=True) == 8 and deterministic_chunks(5, 4) == 5

@@ -172,3 +172,28 @@ def test_ten_runs_killed_at_a_random_moment_lose_nothing(tmp_path, request, i):
     print(f"run {i} ({'postgres' if url else 'journal'}): {n_before} trials stored before the kill")
     assert not lost, lost
     assert n_before > 0 or i in (2, 5)
+
+
+def test_orphaned_workers_finish_quietly_when_their_launcher_is_killed(tmp_path):
+    """SIGKILL of the launcher alone: its workers go on to the budget, then say in one line that
+    the launcher is gone — no BrokenPipeError traceback — and `--resume` finds the budget stored."""
+    run = tmp_path / "run"
+    budget = 300
+    p = child("launch", run, "--workers", 2, "--trials", budget, "--pop", 10, "--delay", 0.02)
+    try:
+        pids = wait_for(lambda: len(worker_pids(run, None)) == 2 and worker_pids(run, None), 90, "two workers", p)
+        os.kill(p.pid, signal.SIGKILL)
+        out, err = p.communicate(timeout=120)         # returns once the workers closed the inherited stderr
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+    assert p.returncode == -signal.SIGKILL
+    for pid in pids.values():
+        wait_for(lambda: not os.path.exists(f"/proc/{pid}") or "zombie" in open(f"/proc/{pid}/status").read().lower(),
+                 60, f"worker {pid} to end")
+    assert "Traceback" not in err and "BrokenPipeError" not in err, err[-3000:]
+    assert err.count("the launcher is gone") == 2, err[-3000:]
+    assert_complete_exactly_once(stored_trials(run, None), budget)
+    code, summary, err = run_child("launch", run, "--workers", 2, "--trials", budget, "--pop", 10, "--resume")
+    assert code == 0, err[-3000:]
+    assert summary["n_trials"] == budget and summary["status"] == "completed"
