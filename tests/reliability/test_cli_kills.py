@@ -17,12 +17,12 @@ import pytest
 import yaml
 from optuna.trial import TrialState
 
-from ._helpers import key, stored_trials
+from ._helpers import stored_trials
 
 pytestmark = pytest.mark.slow
 
 ROOT = Path(__file__).resolve().parents[2]
-BUDGET = 2400
+BUDGET = 8000
 KILLS = 10
 
 
@@ -34,7 +34,7 @@ def kill_seed() -> int:
 
 def small_study(tmp_path: Path, name: str, **optimizer) -> Path:
     """The default study (its population, design space, limits), without fit draws and held-out
-    wearers, a population of 40 and a budget of 2,400: a run lasts seconds."""
+    wearers, a population of 40 and a budget of 8,000: a run lasts ≈ 25 s on 2 cores."""
     d = yaml.safe_load((ROOT / "studies" / "default.yaml").read_text())
     d.update(name=name, robustness=None, holdout=None)
     d["optimizer"].update({"trials": BUDGET, "population_size": 40, "polish": "none", "seed": 4, **optimizer})
@@ -54,13 +54,25 @@ def finish(p: subprocess.Popen, timeout=600) -> tuple[int, str, str]:
     return p.returncode, out, err
 
 
-def kill_loop(study: Path, run: Path, name: str, extra: list, seed: int, max_delay_s: float) -> dict:
+def stored_prefix(run: Path) -> bytes:
+    """The journal up to its last whole record: what is stored. Records are only ever appended
+    (a resume cuts a partial last record, which is not in here), so every later journal must start
+    with it — no stored trial lost or changed."""
+    j = run / "study.journal"
+    data = j.read_bytes() if j.exists() else b""
+    return data[:data.rfind(b"\n") + 1]
+
+
+def kill_loop(study: Path, run: Path, name: str, extra: list, seed: int, max_delay_s: float, budget: int = BUDGET) -> dict:
     """Start, SIGKILL the process group after a random delay, check, ``--resume``; ``KILLS`` times."""
     rng = random.Random(seed)
-    seen: dict[int, tuple] = {}
+    prefix = b""
     moments = []
     for i in range(KILLS):
-        args = ["optimize", study, "--out", run, "--quiet", *extra] + (["--resume"] if i else [])
+        # what a user does: --resume once the folder holds something (a kill during start-up may
+        # come before the folder exists: then the plain command again)
+        started = run.is_dir() and any(run.iterdir())
+        args = ["optimize", study, "--out", run, "--quiet", *extra] + (["--resume"] if started else [])
         delay = rng.uniform(0.2, max_delay_s)
         p = cli(*args)
         t = time.monotonic()
@@ -71,42 +83,40 @@ def kill_loop(study: Path, run: Path, name: str, extra: list, seed: int, max_del
             os.killpg(p.pid, signal.SIGKILL)
         code, out, err = finish(p)
         assert done or code == -signal.SIGKILL, (seed, i, code, err[-2000:])
-        if done:                                   # it finished (or refused) before the kill
+        if done:                                   # it finished before the kill
             assert code == 0, (seed, i, err[-3000:])
-        moments.append((round(delay, 2), len(seen)))
-        trials = stored_trials(run, None, name=name)
-        # nothing half-written, nothing RUNNING, numbers 0…n−1, every earlier trial unchanged
-        assert all(t.state == TrialState.COMPLETE for t in trials), (seed, i)
-        assert [t.number for t in trials] == list(range(len(trials))), (seed, i)
-        assert all(key(trials[n]) == k for n, k in seen.items()), (seed, i, "a stored trial changed")
-        assert len(trials) >= len(seen) and len(trials) <= BUDGET, (seed, i)
-        seen = {t.number: key(t) for t in trials}
+        now = stored_prefix(run)
+        assert now.startswith(prefix), (seed, i, "a stored record was lost or changed")
+        prefix = now
+        moments.append((round(delay, 2), prefix.count(b'{"op_code":4,')))
     code, out, err = finish(cli("optimize", study, "--out", run, "--quiet", *extra, "--resume"))
     assert code == 0, (seed, moments, err[-3000:])
+    assert stored_prefix(run).startswith(prefix), (seed, moments)
     trials = stored_trials(run, None, name=name)
-    assert len(trials) == BUDGET and [t.number for t in trials] == list(range(BUDGET)), (seed, moments)
-    assert all(t.state == TrialState.COMPLETE for t in trials)
-    assert all(key(trials[n]) == k for n, k in seen.items()), (seed, moments)
+    assert len(trials) == budget and [t.number for t in trials] == list(range(budget)), (seed, moments)
+    assert all(t.state == TrialState.COMPLETE for t in trials), (seed, moments)
     info = json.loads((run / "run.json").read_text())
-    assert info["status"] == "completed" and info["trials_done"] == BUDGET
+    assert info["status"] == "completed" and info["trials_done"] == budget
     assert (run / "report.md").is_file() and (run / "designs" / "recommended.yaml").is_file()
     assert not [p.name for p in run.rglob("*") if ".partial-" in p.name or ".old-" in p.name or ".tmp-" in p.name]
-    print(f"kills at (delay s, trials stored before): {moments}")
+    print(f"kills at (delay s, trials stored after it): {moments}")
+    assert sum(0 < n < budget for _, n in moments) >= 3, (seed, moments)     # kills came mid-search
     return {t.number: t for t in trials}
 
 
 def test_sigkill_the_single_process_cli_ten_times(tmp_path):
     seed = kill_seed()
     study = small_study(tmp_path, "kill1")
-    kill_loop(study, tmp_path / "run", "kill1", [], seed, max_delay_s=14.0)
+    kill_loop(study, tmp_path / "run", "kill1", [], seed, max_delay_s=9.0)
 
 
 def test_sigkill_four_workers_ten_times_deterministic(tmp_path):
     """Launcher and workers killed together; the deterministic mode also ends with exactly the
     trials of an undisturbed single-process run."""
     seed = kill_seed()
-    study = small_study(tmp_path, "kill4", deterministic=True)
-    trials = kill_loop(study, tmp_path / "run", "kill4", ["--workers", 4], seed, max_delay_s=16.0)
+    budget = 3000
+    study = small_study(tmp_path, "kill4", deterministic=True, trials=budget)
+    trials = kill_loop(study, tmp_path / "run", "kill4", ["--workers", 4], seed, max_delay_s=10.0, budget=budget)
     code, out, err = finish(cli("optimize", study, "--out", tmp_path / "ref", "--quiet"))
     assert code == 0, err[-3000:]
     ref = stored_trials(tmp_path / "ref", None, name="kill4")
@@ -114,4 +124,4 @@ def test_sigkill_four_workers_ten_times_deterministic(tmp_path):
     def outcome(t):
         return (t.number, tuple(sorted(t.params.items())), t.values, tuple(sorted(t.constraints.items())))
 
-    assert [outcome(t) for t in ref] == [outcome(trials[n]) for n in range(BUDGET)], seed
+    assert [outcome(t) for t in ref] == [outcome(trials[n]) for n in range(budget)], seed
