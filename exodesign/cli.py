@@ -382,7 +382,8 @@ def optimize(study_file, out, resume, overwrite, seed, trials, storage_url, work
         require_folder_path(run_dir)
         created = _first_missing(run_dir)
         from .optimize.runner import run_study
-        from .optimize.run_folder import check_run_folder, clear_run_folder, started_but_empty
+        from .optimize.run_folder import (check_run_folder, clear_run_folder, recorded_mode_is_deterministic,
+                                          started_but_empty)
         from .optimize.storage import stored_url
         from .optimize.workers import run_workers, workers_mode
         from .report.optimize_report import write_resolved_study, write_run_folder
@@ -403,6 +404,8 @@ def optimize(study_file, out, resume, overwrite, seed, trials, storage_url, work
         if resume and url is None and started_but_empty(run_dir, study.name):
             click.echo(f"{run_dir}: the run was stopped before it stored anything; starting it", err=True)
             resume = False
+        if resume and not deterministic and "deterministic" not in study.optimizer.model_fields_set:
+            deterministic = recorded_mode_is_deterministic(run_dir)    # a resume continues in the run's mode
         overrides = {k: v for k, v in (("trials", trials), ("seed", seed),
                                        ("deterministic", True if deterministic else None)) if v is not None}
         if overrides:      # the study as searched: the report and the resolved file show the budget and seed used

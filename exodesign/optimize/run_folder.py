@@ -116,6 +116,14 @@ def check_run_folder(run_dir, study_name: str, *, resume: bool = False, overwrit
         raise InputError(str(run_dir), field, "give --resume or --overwrite, not both")
 
 
+def recorded_mode_is_deterministic(run_dir) -> bool:
+    """Whether the run recorded in ``run_dir/run.json`` ran in the deterministic mode."""
+    try:
+        return bool(json.loads((Path(run_dir) / "run.json").read_text()).get("deterministic", False))
+    except (OSError, ValueError, AttributeError):
+        return False
+
+
 def started_but_empty(run_dir, study_name: str) -> bool:
     """A run folder of ``study_name`` whose run was stopped before it stored anything: its
     resolved study is there, no run record, no (or an empty) embedded journal."""

@@ -512,7 +512,8 @@ def _check_signature(persistent, signature, n_obj, url) -> None:
     if bool(stored.get("deterministic", False)) != bool(signature.get("deterministic", False)):
         was = "deterministic" if stored.get("deterministic") else "free (not deterministic)"
         raise StorageError(f"cannot resume study {persistent.study_name!r}: it ran in the {was} mode; set "
-                           f"optimizer.deterministic: {str(bool(stored.get('deterministic'))).lower()} in the study")
+                           f"optimizer.deterministic: {str(bool(stored.get('deterministic'))).lower()} in the study"
+                           + (" (or give --deterministic)" if stored.get("deterministic") else ""))
     if not np.allclose(stored.get("bounds_m"), signature["bounds_m"], rtol=0, atol=1e-12):
         raise StorageError(f"cannot resume study {persistent.study_name!r}: variable bounds changed")
 

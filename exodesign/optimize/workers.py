@@ -483,7 +483,6 @@ def _deterministic_loop(study, problem, shared: SharedStudy, index: int, res: Wo
             asked, X, S = _r.propose(work, B, variables, sizes)
             told: set[int] = set()              # slots told in the working copy
             mine: set[int] = set()              # of them, evaluated here
-            outcomes: dict[int, dict] = {}
             chunks = chunk_bounds(B, n_chunks)
             claimed: dict[int, dict | None] = {}          # chunk → its claimer's record (None: this worker)
             waiting_since: dict[int, float] = {}
@@ -493,8 +492,7 @@ def _deterministic_loop(study, problem, shared: SharedStudy, index: int, res: Wo
                 poll()
                 for j in range(min(len(ahead), B)):
                     if j not in told:
-                        outcomes[j] = _r.stored_outcome(ahead[j], constraint_names)
-                        _r.apply_outcome(work, asked[j], outcomes[j])
+                        _r.apply_outcome(work, asked[j], _r.stored_outcome(ahead[j], constraint_names))
                         told.add(j)
 
             def evaluate(c: int) -> None:
@@ -508,7 +506,6 @@ def _deterministic_loop(study, problem, shared: SharedStudy, index: int, res: Wo
                 got = _r.evaluate_outcomes(problem, X[idx], None if S is None else S[idx], g, constraint_names,
                                            n_obj, {"worker": index})
                 for j, o in zip(slots, got):
-                    outcomes[j] = o
                     _r.apply_outcome(work, asked[j], o)
                     told.add(j)
                     mine.add(j)
