@@ -92,7 +92,8 @@ def take_subjects(gs, index):
     take = lambda a: np.asarray(a)[index]  # noqa: E731
     return replace(gs, subjects=gs.subjects.iloc[index].reset_index(drop=True), angles=take(gs.angles),
                    angles_sd=take(gs.angles_sd), rates=take(gs.rates), duration_s=take(gs.duration_s),
-                   duration_source=take(gs.duration_source), n_cycles=take(gs.n_cycles))
+                   duration_source=take(gs.duration_source), n_cycles=take(gs.n_cycles),
+                   moments_per_kg=take(gs.moments_per_kg))
 
 
 def concat_gaitsets(sets):
@@ -104,7 +105,8 @@ def concat_gaitsets(sets):
     cat = lambda name: np.concatenate([np.asarray(getattr(s, name)) for s in sets])  # noqa: E731
     return replace(first, subjects=pd.concat([s.subjects for s in sets], ignore_index=True), angles=cat("angles"),
                    angles_sd=cat("angles_sd"), rates=cat("rates"), duration_s=cat("duration_s"),
-                   duration_source=cat("duration_source"), n_cycles=cat("n_cycles"))
+                   duration_source=cat("duration_source"), n_cycles=cat("n_cycles"),
+                   moments_per_kg=cat("moments_per_kg"))
 
 
 def bin_edges(heights_m) -> np.ndarray:

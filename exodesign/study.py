@@ -82,6 +82,11 @@ class GaitFile(_Strict):
                                          description="heel-strike times [s] that cut time-based files into cycles")
     shape_check: bool = Field(default=True, description="compare each joint's cycle with the shipped population's "
                                                         "(inverted signs, swapped columns); false for unusual gait")
+    moments: list[str | None] | None = Field(
+        default=None, description="inverse-dynamics file of each path (OpenSim .sto in N·m, or CSV; null where none), "
+                                  "relative to the study file; N·m needs mass_kg")
+    moment_units: Literal["N*m", "N*m/kg"] | None = Field(default=None, description="unit of CSV moment files whose "
+                                                                                    "header does not say")
 
 
 class PopulationSpec(_Strict):

@@ -21,7 +21,7 @@ Conventions
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pandas as pd
@@ -60,6 +60,12 @@ class Cycles:
         θ(τ=1) − θ(τ=0) before closure (module docstring).
     info : DataFrame [K rows] or None
         Extra per-cycle columns (e.g. stride_length_m, cadence_steps_per_min, trial).
+    moments : ndarray [K, T, 3] N·m/kg or None
+        Internal joint moments per kg body mass (hip flexor, knee flexor, ankle dorsiflexor
+        positive: the sign of a positive angle), on the same samples, closed like the angles;
+        NaN where a cycle has none (``None`` → all NaN).
+    moment_source : ndarray [K] str or None
+        Where each cycle's moments came from ("" where none).
     """
 
     angles: np.ndarray
@@ -71,6 +77,8 @@ class Cycles:
     source: np.ndarray
     closure_gap: np.ndarray | None = None
     info: pd.DataFrame | None = None
+    moments: np.ndarray | None = None
+    moment_source: np.ndarray | None = None
 
     def __post_init__(self):
         conv = {"angles": np.float64, "duration_s": np.float64, "duration_source": str,
@@ -86,6 +94,15 @@ class Cycles:
                                  f"got {getattr(self, name).shape}")
         gap = np.zeros((k, 3)) if self.closure_gap is None else self.closure_gap
         object.__setattr__(self, "closure_gap", readonly(gap, np.float64))
+        mom = np.full(self.angles.shape, np.nan) if self.moments is None else self.moments
+        object.__setattr__(self, "moments", readonly(mom, np.float64))
+        if self.moments.shape != self.angles.shape:
+            raise ValueError(f"Cycles.moments must have the angles' shape {self.angles.shape}, "
+                             f"got {self.moments.shape}")
+        msrc = np.full(k, "") if self.moment_source is None else self.moment_source
+        object.__setattr__(self, "moment_source", readonly(msrc, str))
+        if self.moment_source.shape != (k,):
+            raise ValueError(f"Cycles.moment_source must have shape ({k},), got {self.moment_source.shape}")
         if self.info is not None and len(self.info) != k:
             raise ValueError(f"Cycles.info must have {k} rows, got {len(self.info)}")
 
@@ -105,12 +122,32 @@ class Cycles:
         info = None if self.info is None else self.info.iloc[idx].reset_index(drop=True)
         return Cycles(self.angles[idx], self.duration_s[idx], self.duration_source[idx],
                       self.subject_index[idx], self.side[idx], self.speed_mps[idx],
-                      self.source[idx], self.closure_gap[idx], info)
+                      self.source[idx], self.closure_gap[idx], info, self.moments[idx],
+                      self.moment_source[idx])
 
     def with_subject_index(self, subject_index) -> "Cycles":
         """Same cycles, new subject_index [K]."""
-        return Cycles(self.angles, self.duration_s, self.duration_source, subject_index,
-                      self.side, self.speed_mps, self.source, self.closure_gap, self.info)
+        return replace(self, subject_index=subject_index)
+
+    def with_moments(self, moments, moment_source) -> "Cycles":
+        """Same cycles with moments [K, T, 3] N·m/kg (NaN: none) from ``moment_source`` [K] or str."""
+        src = np.full(self.n_cycles, moment_source) if isinstance(moment_source, str) else moment_source
+        return replace(self, moments=moments, moment_source=src)
+
+    @property
+    def has_moments(self) -> np.ndarray:
+        """[K] bool: the cycle has moments at every sample."""
+        return np.isfinite(self.moments).all(axis=(1, 2))
+
+    def resampled(self, n_samples: int) -> "Cycles":
+        """The same cycles on ``n_samples`` samples (periodic spline; moments where they exist)."""
+        if n_samples == self.n_samples:
+            return self
+        mom = np.full((self.n_cycles, n_samples, 3), np.nan)
+        have = self.has_moments
+        if have.any():
+            mom[have] = resample_closed(self.moments[have], n_samples)
+        return replace(self, angles=resample_closed(self.angles, n_samples), moments=mom)
 
     @staticmethod
     def concat(*parts: "Cycles") -> "Cycles":
@@ -128,7 +165,7 @@ class Cycles:
             else None
         return Cycles(cat("angles"), cat("duration_s"), cat("duration_source"),
                       cat("subject_index"), cat("side"), cat("speed_mps"), cat("source"),
-                      cat("closure_gap"), info)
+                      cat("closure_gap"), info, cat("moments"), cat("moment_source"))
 
 
 # ---------------------------------------------------------------- phase, closure, splines

@@ -32,6 +32,8 @@ import pandas as pd
 from ..errors import GaitDataError
 from .cycles import (Cycles, alexander_stride_duration, cut_cycles, duration_from_cadence,
                      heel_strikes, leg_length_from_height, normalise_cycles)
+from .moments import MOMENT_NAMES
+from .series import readonly
 from .opensim_io import HeaderCountWarning, read_opensim_table
 from .sagittal import sagittal_angles
 from .validate import check_angle_ranges, check_finite, max_step, require_columns
@@ -193,11 +195,46 @@ def _fukuchi(n_samples: int, artefacts: str) -> DatasetCycles:
     closed, gap = normalise_cycles(np.stack(angles), n_samples)
     dur = alexander_stride_duration(speed, subjects["leg_length_m"].to_numpy()[sidx])
     k = len(sidx)
+    template = running_moment_template(n_samples)
     cycles = Cycles(angles=closed, duration_s=dur, duration_source=np.full(k, "alexander1984"),
                     subject_index=sidx, side=np.full(k, "?"), speed_mps=speed,
-                    source=np.array(sources), closure_gap=gap, info=pd.DataFrame(info))
+                    source=np.array(sources), closure_gap=gap, info=pd.DataFrame(info),
+                    moments=np.broadcast_to(template, closed.shape).copy(),
+                    moment_source=np.full(k, RUNNING_TEMPLATE_SOURCE))
     return DatasetCycles("fukuchi-running", "running", subjects, cycles,
                          pd.DataFrame(dropped) if dropped else _empty_dropped())
+
+
+#: What the Fukuchi runners' moments are (there are none in that dataset).
+RUNNING_TEMPLATE_SOURCE = "bmclab-running-pilot template (one runner's moments per kg, on every runner)"
+
+
+@functools.lru_cache(maxsize=8)
+def _running_template(n_samples: int) -> np.ndarray:
+    path = data_dir() / "bmclab-running-pilot" / "bmclab_run_sagittal.csv"
+    df = pd.read_csv(path)
+    cols = ["hip_flex_moment_r_Nm_kg", "knee_flex_moment_r_Nm_kg", "ankle_dorsi_moment_r_Nm_kg"]
+    require_columns(str(path), list(df.columns), ["pct_right_cycle"] + cols)
+    pct = df["pct_right_cycle"].to_numpy(dtype=np.float64)
+    vals = df[cols].to_numpy(dtype=np.float64)
+    check_finite(str(path), vals, cols)
+    late = pct >= 0.0                               # 0 … 96 % of the right cycle
+    early = (pct < 0.0) & (pct + 100.0 > pct[late].max())    # −8 … 0 %: the end of the previous one
+    phase = np.concatenate([pct[late], pct[early] + 100.0]) / 100.0
+    v = np.concatenate([vals[late], vals[early]])
+    order = np.argsort(phase)
+    grid = np.linspace(0.0, 1.0, n_samples)
+    out = np.stack([np.interp(grid, phase[order], v[order, j], period=1.0) for j in range(3)], axis=1)
+    out[-1] = out[0]
+    return readonly(out)
+
+
+def running_moment_template(n_samples: int = 101) -> np.ndarray:
+    """Internal moments [n, 3] N·m/kg over one running cycle (0 … 1, closed) of the one runner of
+    ``bmclab-running-pilot`` (2.75 m/s, 70 kg; right leg): the samples of 0–96 % of its cycle and,
+    for the rest, the 4 % before its heel strike (the end of the previous stride), interpolated
+    linearly (150 Hz, ≈ 1 % of the cycle per sample)."""
+    return _running_template(int(n_samples))
 
 
 def load_fukuchi_running(n_samples: int = 101, artefacts: str = "drop") -> DatasetCycles:
@@ -256,11 +293,36 @@ def _wbds(n_samples: int) -> DatasetCycles:
     dur = alexander_stride_duration(speed, subjects["leg_length_m"].to_numpy()[sidx])
     closed, gap = normalise_cycles(angles, n_samples)
     k = len(sidx)
+    mom, msrc = _wbds_moments(present, n_samples)
     cycles = Cycles(angles=closed, duration_s=dur, duration_source=np.full(k, "alexander1984"),
                     subject_index=sidx, side=np.array(sides), speed_mps=speed,
                     source=np.full(k, "wbds-walking/wbds_walkOC_sagittal_101pts.csv"),
-                    closure_gap=gap)
+                    closure_gap=gap, moments=mom[sidx], moment_source=msrc[sidx])
     return DatasetCycles("wbds-walking", "walking", subjects, cycles, _empty_dropped())
+
+
+def _wbds_moments(subjects, n_samples: int) -> tuple[np.ndarray, np.ndarray]:
+    """Moments [S, n, 3] N·m/kg (closed, from 51 samples) and source [S] of WBDS ``subjects``
+    (numbers): the mean of both legs' cycles, given to each leg's cycle; NaN / "" where none."""
+    path = data_dir() / "wbds-moments" / "wbds_walkOC_moments_51pts.csv"
+    df = pd.read_csv(path)
+    pcols = [f"p{i:03d}" for i in range(0, 101, 2)]
+    require_columns(str(path), list(df.columns), ["subject", "side", "variable", "unit"] + pcols)
+    units = set(df.loc[df["variable"].isin(MOMENT_NAMES), "unit"])
+    if units != {"N*m/kg"}:
+        raise GaitDataError(str(path), "unit", f"expected N*m/kg, found {sorted(units)}")
+    midx, vals = _long_to_cycles(str(path), df, ["subject", "side"], MOMENT_NAMES, pcols)
+    check_finite(str(path), vals.reshape(-1, 3), list(MOMENT_NAMES))
+    closed, _ = normalise_cycles(vals, n_samples)
+    row = {int(s_): i for i, s_ in enumerate(midx["subject"])}
+    out = np.full((len(subjects), n_samples, 3), np.nan)
+    src = np.full(len(subjects), "", dtype=object)
+    for i, s_ in enumerate(subjects):
+        j = row.get(int(s_))
+        if j is not None:
+            out[i] = closed[j]
+            src[i] = "wbds-moments/wbds_walkOC_moments_51pts.csv (left/right mean)"
+    return out, src.astype(str)
 
 
 def load_wbds_walking(n_samples: int = 101) -> DatasetCycles:
@@ -320,12 +382,38 @@ def _lencioni(n_samples: int) -> DatasetCycles:
     angles = a
     closed, gap = normalise_cycles(angles, n_samples)
     k = len(sidx)
+    mom, msrc = _lencioni_moments(idx, n_samples)
     cycles = Cycles(angles=closed, duration_s=duration_from_cadence(info["cadence_steps_per_min"]),
                     duration_source=np.full(k, "cadence"), subject_index=sidx,
                     side=np.array(sides), speed_mps=np.asarray(speed, dtype=np.float64),
                     source=np.full(k, "lencioni-walking/lencioni2019_walking_sagittal_101pts.csv"),
-                    closure_gap=gap, info=info)
+                    closure_gap=gap, info=info, moments=mom, moment_source=msrc)
     return DatasetCycles("lencioni-walking", "walking", subjects, cycles, _empty_dropped())
+
+
+def _lencioni_moments(idx: pd.DataFrame, n_samples: int) -> tuple[np.ndarray, np.ndarray]:
+    """Moments [K, n, 3] N·m/kg (closed) and their source [K] of the Lencioni cycles ``idx``
+    (subject, cycle, foot), joined on those keys; NaN / "" for a cycle without."""
+    path = data_dir() / "lencioni-moments" / "lencioni2019_walking_moments_101pts.csv"
+    df = pd.read_csv(path)
+    pcols = [f"p{i:03d}" for i in range(101)]
+    keys = ["subject", "cycle", "foot"]
+    require_columns(str(path), list(df.columns), keys + ["variable", "unit"] + pcols)
+    units = set(df.loc[df["variable"].isin(MOMENT_NAMES), "unit"])
+    if units != {"N*m/kg"}:
+        raise GaitDataError(str(path), "unit", f"expected N*m/kg, found {sorted(units)}")
+    midx, vals = _long_to_cycles(str(path), df, keys, MOMENT_NAMES, pcols)
+    check_finite(str(path), vals.reshape(-1, 3), list(MOMENT_NAMES))
+    closed, _ = normalise_cycles(vals, n_samples)
+    row = {tuple(r): i for i, r in enumerate(midx[keys].itertuples(index=False, name=None))}
+    out = np.full((len(idx), n_samples, 3), np.nan)
+    src = np.full(len(idx), "", dtype=object)
+    for i, key in enumerate(idx[keys].itertuples(index=False, name=None)):
+        j = row.get(tuple(key))
+        if j is not None:
+            out[i] = closed[j]
+            src[i] = "lencioni-moments/lencioni2019_walking_moments_101pts.csv"
+    return out, src.astype(str)
 
 
 def load_lencioni_walking(n_samples: int = 101) -> DatasetCycles:

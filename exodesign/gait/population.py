@@ -33,7 +33,7 @@ from ..errors import GaitDataError
 from .csv_io import read_angle_csv
 from .cycles import (Cycles, alexander_stride_duration, cut_cycles, heel_strikes,
                      is_closed, leg_length_from_height, mean_and_sd, normalise_cycles,
-                     periodic_interpolant, phase_grid, resample_closed)
+                     periodic_interpolant, phase_grid)
 from .datasets import (ADULT_AGE, DatasetCycles, _subjects_frame,
                        load_fukuchi_running, load_lencioni_walking, load_wbds_walking)
 from .opensim_io import read_opensim_table
@@ -70,6 +70,10 @@ class GaitSet:
     n_cycles : ndarray [S] int
     cycles : Cycles
         All cycles; ``cycles.subject_index`` indexes rows of ``subjects``.
+    moments_per_kg : ndarray [S, T, 3] N·m/kg
+        Per-subject mean internal joint moment per kg body mass over the cycles that have one
+        (hip flexor, knee flexor, ankle dorsiflexor positive); NaN for a subject without.
+        :attr:`moments` gives N·m (× ``mass_kg``, so a rescaled mass rescales them).
     """
 
     gait: str
@@ -82,8 +86,26 @@ class GaitSet:
     duration_source: np.ndarray
     n_cycles: np.ndarray
     cycles: Cycles
+    moments_per_kg: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.moments_per_kg is None:
+            object.__setattr__(self, "moments_per_kg", readonly(np.full(self.angles.shape, np.nan)))
+        elif self.moments_per_kg.shape != self.angles.shape:
+            raise ValueError(f"GaitSet.moments_per_kg must have the angles' shape {self.angles.shape}, "
+                             f"got {self.moments_per_kg.shape}")
 
     # ------------------------------------------------------------ properties
+    @property
+    def moments(self) -> np.ndarray:
+        """Internal joint moments [S, T, 3] N·m (``moments_per_kg`` × body mass); NaN where none."""
+        return readonly(self.moments_per_kg * self.mass_kg[:, None, None])
+
+    @property
+    def has_moments(self) -> np.ndarray:
+        """[S] bool: the subject has moments at every sample."""
+        return np.isfinite(self.moments_per_kg).all(axis=(1, 2))
+
     @property
     def height_m(self) -> np.ndarray:
         """Body height [S] m (read-only)."""
@@ -139,9 +161,7 @@ class GaitSet:
         if cycles.subject_index.min() < 0 or cycles.subject_index.max() >= len(subjects):
             raise GaitDataError("cycles", "subject_index", "row outside the subjects table")
         if n_samples is not None and n_samples != cycles.n_samples:
-            cycles = Cycles(resample_closed(cycles.angles, n_samples), cycles.duration_s,
-                            cycles.duration_source, cycles.subject_index, cycles.side,
-                            cycles.speed_mps, cycles.source, cycles.closure_gap, cycles.info)
+            cycles = cycles.resampled(n_samples)
         if cycles.n_samples < MIN_SAMPLES_PER_CYCLE:
             raise GaitDataError(str(cycles.source[0]), None, f"too few samples per cycle: "
                                 f"{cycles.n_samples} < {MIN_SAMPLES_PER_CYCLE}")
@@ -159,12 +179,16 @@ class GaitSet:
         s, t = len(used), cycles.n_samples
         mean = np.empty((s, t, 3))
         sd = np.empty((s, t, 3))
+        mom = np.full((s, t, 3), np.nan)
+        with_moments = cycles.has_moments
         dur = np.empty(s)
         src = []
         n = np.empty(s, dtype=np.int64)
         for i in range(s):
             sel = cycles.subject_index == i
             mean[i], sd[i] = mean_and_sd(cycles.angles[sel])
+            if (sel & with_moments).any():
+                mom[i] = cycles.moments[sel & with_moments].mean(axis=0)
             dur[i] = cycles.duration_s[sel].mean()
             kinds = np.unique(cycles.duration_source[sel])
             src.append(kinds[0] if len(kinds) == 1 else "mixed")
@@ -174,7 +198,7 @@ class GaitSet:
         return cls(gait=gait, subjects=subjects, phase=readonly(phase), angles=readonly(mean),
                    angles_sd=readonly(sd), rates=readonly(rates), duration_s=readonly(dur),
                    duration_source=readonly(np.array(src, dtype=str)), n_cycles=readonly(n),
-                   cycles=cycles)
+                   cycles=cycles, moments_per_kg=readonly(mom))
 
     @classmethod
     def from_dataset(cls, ds: DatasetCycles, n_samples: int | None = None) -> "GaitSet":
@@ -423,6 +447,29 @@ CYCLE_DURATION_S_RANGE = (0.2, 5.0)
 SPEED_MPS_RANGE = (0.0, 15.0)
 
 
+def _on_uniform_phase(phase, values) -> np.ndarray:
+    """values [N, 3] given at ``phase`` [N] (0..1) → on N equally spaced points 0..1 (cubic spline)."""
+    ph = np.asarray(phase, dtype=np.float64)
+    grid = np.linspace(0.0, 1.0, len(ph))
+    if np.allclose(ph, grid, atol=1e-9):
+        return np.asarray(values, dtype=np.float64)
+    from scipy.interpolate import CubicSpline
+
+    return CubicSpline(ph, values, axis=0)(grid)
+
+
+def _read_moments(path: Path, series, side: str, mass_kg: float, units: str | None):
+    """The moment file of one angle file: OpenSim ID (.sto/.mot) or CSV → MomentSeries [N·m/kg]."""
+    from .moments import read_moment_csv, read_moment_sto
+
+    if not path.exists():
+        raise GaitDataError(str(path), "moments", "file not found")
+    mass = None if np.isnan(mass_kg) else mass_kg
+    if path.suffix.lower() in (".sto", ".mot"):
+        return read_moment_sto(path, side, knee_sign=series.knee_sign, mass_kg=mass)
+    return read_moment_csv(path, units=units, mass_kg=mass, side=side)
+
+
 def load_gait_files(paths, *, gait: str, height_m: float, subject_id: str | None = None,
                     mass_kg: float = np.nan, sex: str = "?", age: float = np.nan,
                     leg_length_m: float | None = None, side: str = "R",
@@ -430,7 +477,8 @@ def load_gait_files(paths, *, gait: str, height_m: float, subject_id: str | None
                     events=None, grf=None, grf_column: str | None = None,
                     threshold_n: float = 20.0, knee_sign: str | None = None,
                     model: str | None = None, in_degrees: bool | None = None,
-                    units: str | None = None, n_samples: int = 101, shape_check: bool = True) -> GaitSet:
+                    units: str | None = None, n_samples: int = 101, shape_check: bool = True,
+                    moments=None, moment_units: str | None = None) -> GaitSet:
     """A GaitSet of one subject from the user's files (all ``paths`` are that subject's).
 
     Each file is a CSV (:func:`~exodesign.gait.csv_io.read_angle_csv`) or an OpenSim
@@ -445,9 +493,16 @@ def load_gait_files(paths, *, gait: str, height_m: float, subject_id: str | None
       (:data:`STRIDE_DURATION_S`); durations from the time column ("time_column"), so
       ``duration_s`` is refused there.
 
+    ``moments``: inverse-dynamics files, one per angle file (None where a file has none): an
+    OpenSim ``.sto`` (``*_moment`` columns, N·m, divided by ``mass_kg``; the knee moment takes the
+    knee angle's sign decision) or a CSV (:func:`~exodesign.gait.moments.read_moment_csv`,
+    ``moment_units``); cut at the same events as the angles (a cycle the moment record does not
+    cover has none), or, for phase-normalised files, on the same phase.
+
     ``mass_kg`` [kg], ``duration_s`` [s] and ``speed_mps`` [m/s] are checked for plausibility; each
     joint's mean cycle is compared with the shipped population's (:mod:`exodesign.gait.shape`:
-    inverted signs, swapped columns) unless ``shape_check`` is False.
+    inverted signs, swapped columns; the moments with :func:`~exodesign.gait.moments.check_moments`)
+    unless ``shape_check`` is False.
     The subject is marked adult unless ``age`` < 18 is given.
     """
     if isinstance(paths, (str, Path)):
@@ -470,8 +525,13 @@ def load_gait_files(paths, *, gait: str, height_m: float, subject_id: str | None
     h_leg = float(leg_length_m) if leg_length_m is not None else float(
         leg_length_from_height(height_m))
     side = side.upper()
-    angles, durs, dsrc, sources, gaps = [], [], [], [], []
-    for p in paths:
+    if moments is None or isinstance(moments, (str, Path)):
+        moments = [moments] + [None] * (len(paths) - 1) if moments is not None else [None] * len(paths)
+    moments = [None if m is None else Path(m) for m in moments]
+    if len(moments) != len(paths):
+        raise GaitDataError(str(paths[0]), "moments", f"{len(moments)} moment file(s) for {len(paths)} angle file(s)")
+    angles, durs, dsrc, sources, gaps, moms, msrcs = [], [], [], [], [], [], []
+    for p, mp in zip(paths, moments):
         if p.suffix.lower() in (".mot", ".sto"):
             series = sagittal_angles(read_opensim_table(p), side, knee_sign=knee_sign,
                                      model=model, in_degrees=in_degrees)
@@ -498,6 +558,15 @@ def load_gait_files(paths, *, gait: str, height_m: float, subject_id: str | None
             dsrc.append([ds])
             gaps.append(gap)
             sources.append([str(p)])
+            m = np.full(closed.shape, np.nan)
+            if mp is not None:
+                ms = _read_moments(mp, series, side, mass_kg, moment_units)
+                if ms.phase is None:
+                    raise GaitDataError(str(mp), "phase", f"the angles ({p.name}) are phase-normalised, the moments "
+                                                          "are not: give both per phase or both in time")
+                m = normalise_cycles(_on_uniform_phase(ms.phase, ms.per_kg)[None], n_samples)[0]
+            moms.append(m)
+            msrcs.append(["" if mp is None else str(mp)])
             continue
         if duration_s is not None:
             raise GaitDataError(str(p), "duration_s", "the file has a time column, so each cycle's duration comes "
@@ -530,17 +599,44 @@ def load_gait_files(paths, *, gait: str, height_m: float, subject_id: str | None
         dsrc.append(["time_column"] * len(cut.duration_s))
         gaps.append(cut.closure_gap)
         sources.append([str(p)] * len(cut.duration_s))
+        m = np.full(cut.angles.shape, np.nan)
+        msrc = [""] * len(cut.duration_s)
+        if mp is not None:
+            ms = _read_moments(mp, series, side, mass_kg, moment_units)
+            if ms.time_s is None:
+                raise GaitDataError(str(mp), "time", f"the angles ({p.name}) have a time column, the moments "
+                                                     "do not: give both in time or both per phase")
+            mcut = cut_cycles(ms, ev, n_samples)
+            at = {round(float(t0), 6): i for i, t0 in enumerate(mcut.start_s)}
+            for i, t0 in enumerate(cut.start_s):
+                j = at.get(round(float(t0), 6))
+                if j is not None:
+                    m[i] = mcut.angles[j]
+                    msrc[i] = str(mp)
+            if not any(msrc):
+                raise GaitDataError(str(mp), "time", f"the moment record ({ms.time_s[0]:.3f}-{ms.time_s[-1]:.3f} s) "
+                                                     "covers none of the cycles cut from the angles")
+        moms.append(m)
+        msrcs.append(msrc)
     a = np.concatenate(angles)
     k = a.shape[0]
+    mom = np.concatenate(moms)
+    label = str(paths[0]) if len(paths) == 1 else f"{paths[0]} (+{len(paths) - 1} files)"
     if shape_check:
         from .shape import check_joint_shapes
 
-        label = str(paths[0]) if len(paths) == 1 else f"{paths[0]} (+{len(paths) - 1} files)"
         check_joint_shapes(label, a, gait, columns=getattr(series, "columns", None))
+    have = np.isfinite(mom).all(axis=(1, 2))
+    if have.any():
+        from .moments import check_moments
+
+        mlabel = next(str(m) for m in moments if m is not None)
+        check_moments(mlabel, mom[have], gait, shape_check=shape_check)
     cycles = Cycles(angles=a, duration_s=np.concatenate(durs), duration_source=np.concatenate(dsrc),
                     subject_index=np.zeros(k, dtype=np.int64), side=np.full(k, side),
                     speed_mps=np.full(k, np.nan if speed_mps is None else float(speed_mps)),
-                    source=np.concatenate(sources), closure_gap=np.concatenate(gaps))
+                    source=np.concatenate(sources), closure_gap=np.concatenate(gaps),
+                    moments=mom, moment_source=np.concatenate(msrcs))
     subjects = _subjects_frame([{
         "subject_id": sid, "dataset": "user", "height_m": height_m, "mass_kg": mass_kg,
         "sex": sex, "age": age, "adult": bool(np.isnan(age) or age >= ADULT_AGE),

@@ -45,7 +45,7 @@ def _resample(gs, n: int, mean: float, sd: float, seed: int, gait_index: int):
     take = lambda a: np.asarray(a)[pick]  # noqa: E731
     return replace(gs, subjects=sub, angles=take(gs.angles), angles_sd=take(gs.angles_sd), rates=take(gs.rates),
                    duration_s=take(gs.duration_s), duration_source=take(gs.duration_source),
-                   n_cycles=take(gs.n_cycles))
+                   n_cycles=take(gs.n_cycles), moments_per_kg=take(gs.moments_per_kg))
 
 
 def _user_gaitsets(spec, study_dir: Path, source: str) -> dict:
@@ -59,7 +59,18 @@ def _user_gaitsets(spec, study_dir: Path, source: str) -> dict:
         missing = [p for p in paths if not Path(p).exists()]
         if missing:
             raise InputError(source, f"population.files.{i}.paths", f"file not found: {missing[0]}")
-        kw = {k: v for k, v in f.model_dump().items() if k not in ("paths", "grf", "events_s") and v is not None}
+        kw = {k: v for k, v in f.model_dump().items()
+              if k not in ("paths", "grf", "events_s", "moments") and v is not None}
+        if f.moments is not None:
+            if len(f.moments) != len(f.paths):
+                raise InputError(source, f"population.files.{i}.moments",
+                                 f"{len(f.moments)} moment file(s) for {len(f.paths)} path(s): one per path (null: none)")
+            mpaths = [None if m is None else (m if Path(m).is_absolute() else str(Path(study_dir) / m))
+                      for m in f.moments]
+            gone = [m for m in mpaths if m is not None and not Path(m).exists()]
+            if gone:
+                raise InputError(source, f"population.files.{i}.moments", f"file not found: {gone[0]}")
+            kw["moments"] = mpaths
         if f.grf is not None:
             grf = f.grf if Path(f.grf).is_absolute() else str(Path(study_dir) / f.grf)
             if not Path(grf).exists():

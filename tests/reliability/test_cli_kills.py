@@ -1,7 +1,7 @@
-"""SIGKILL of the real ``exodesign optimize`` at random moments — during start-up, the search or
-the report; one process and four workers — ten times each, then ``--resume`` to the end: no
-finished trial lost or changed, the budget exact, the report written. The seed of the kill
-moments is printed (``EXODESIGN_KILL_SEED`` replays one)."""
+"""SIGKILL of the real ``exodesign optimize`` at random moments — ten times during start-up and
+the search, then once while the report is written; one process and four workers — then
+``--resume`` to the end: no finished trial lost or changed, the budget exact, the report
+written. The seed of the kill moments is printed (``EXODESIGN_KILL_SEED`` replays one)."""
 from __future__ import annotations
 
 import json
@@ -73,8 +73,19 @@ def kill_loop(study: Path, run: Path, name: str, extra: list, seed: int, max_del
         # come before the folder exists: then the plain command again)
         started = run.is_dir() and any(run.iterdir())
         args = ["optimize", study, "--out", run, "--quiet", *extra] + (["--resume"] if started else [])
-        delay = rng.uniform(0.2, max_delay_s)
+        # a kill at any moment: 3 in 10 during start-up (a delay from the launch), the others a
+        # random moment after the search has stored more (so a slow machine still kills mid-search)
+        journal = run / "study.journal"
+        size0 = journal.stat().st_size if journal.exists() else 0
         p = cli(*args)
+        if rng.random() < 0.3:
+            delay, waited_for = rng.uniform(0.2, 4.0), "launch"
+        else:
+            delay, waited_for = rng.uniform(0.0, max_delay_s), "growth"
+            t = time.monotonic()
+            while p.poll() is None and time.monotonic() - t < 180 and (
+                    not journal.exists() or journal.stat().st_size < size0 + 20_000):
+                time.sleep(0.02)
         t = time.monotonic()
         while p.poll() is None and time.monotonic() - t < delay:
             time.sleep(0.01)
@@ -88,7 +99,30 @@ def kill_loop(study: Path, run: Path, name: str, extra: list, seed: int, max_del
         now = stored_prefix(run)
         assert now.startswith(prefix), (seed, i, "a stored record was lost or changed")
         prefix = now
-        moments.append((round(delay, 2), prefix.count(b'{"op_code":4,')))
+        moments.append((waited_for, round(delay, 2), prefix.count(b'{"op_code":4,')))
+    # and once while the report is written: the search is complete (run.json says so), the
+    # report not yet
+    p = cli("optimize", study, "--out", run, "--quiet", *extra, "--resume")
+    t = time.monotonic()
+
+    def search_done() -> bool:
+        try:
+            info = json.loads((run / "run.json").read_text())
+        except (OSError, ValueError):
+            return False
+        return info.get("status") == "completed" and info.get("trials_done") == budget
+
+    while p.poll() is None and time.monotonic() - t < 300 and not search_done():
+        time.sleep(0.05)
+    delay = rng.uniform(0.0, 3.0)
+    t = time.monotonic()
+    while p.poll() is None and time.monotonic() - t < delay:
+        time.sleep(0.01)
+    if p.poll() is None:
+        os.killpg(p.pid, signal.SIGKILL)
+    finish(p)
+    moments.append(("report", round(delay, 2), stored_prefix(run).count(b'{"op_code":4,')))
+    assert stored_prefix(run).startswith(prefix), (seed, moments)
     code, out, err = finish(cli("optimize", study, "--out", run, "--quiet", *extra, "--resume"))
     assert code == 0, (seed, moments, err[-3000:])
     assert stored_prefix(run).startswith(prefix), (seed, moments)
@@ -99,15 +133,15 @@ def kill_loop(study: Path, run: Path, name: str, extra: list, seed: int, max_del
     assert info["status"] == "completed" and info["trials_done"] == budget
     assert (run / "report.md").is_file() and (run / "designs" / "recommended.yaml").is_file()
     assert not [p.name for p in run.rglob("*") if ".partial-" in p.name or ".old-" in p.name or ".tmp-" in p.name]
-    print(f"kills at (delay s, trials stored after it): {moments}")
-    assert sum(0 < n < budget for _, n in moments) >= 3, (seed, moments)     # kills came mid-search
+    print(f"kills (after: launch | the search stored more; delay s; trials stored after it): {moments}")
+    assert sum(0 < n < budget for _, _, n in moments) >= 3, (seed, moments)     # kills came mid-search
     return {t.number: t for t in trials}
 
 
 def test_sigkill_the_single_process_cli_ten_times(tmp_path):
     seed = kill_seed()
     study = small_study(tmp_path, "kill1")
-    kill_loop(study, tmp_path / "run", "kill1", [], seed, max_delay_s=9.0)
+    kill_loop(study, tmp_path / "run", "kill1", [], seed, max_delay_s=2.5)
 
 
 def test_sigkill_four_workers_ten_times_deterministic(tmp_path):
@@ -116,7 +150,7 @@ def test_sigkill_four_workers_ten_times_deterministic(tmp_path):
     seed = kill_seed()
     budget = 3000
     study = small_study(tmp_path, "kill4", deterministic=True, trials=budget)
-    trials = kill_loop(study, tmp_path / "run", "kill4", ["--workers", 4], seed, max_delay_s=10.0, budget=budget)
+    trials = kill_loop(study, tmp_path / "run", "kill4", ["--workers", 4], seed, max_delay_s=2.5, budget=budget)
     code, out, err = finish(cli("optimize", study, "--out", tmp_path / "ref", "--quiet"))
     assert code == 0, err[-3000:]
     ref = stored_trials(tmp_path / "ref", None, name="kill4")
