@@ -1,12 +1,17 @@
 """Evaluator throughput: muscle-samples per second for length + velocity + peaks.
 
 Run by hand: ``python bench/evaluator.py [--designs 2000] [--repeat 5]``. Prints details, then one
-JSON object on its last line with keys exodesign_msps, naive_msps, mujoco_msps, opensim_msps
-(null where an engine is not installed) and the sizes measured.
+JSON object on its last line with keys exodesign_msps, naive_msps, pneumatic_msps, mujoco_msps,
+opensim_msps (null where an engine is not installed) and the sizes measured.
 
 * exodesign: ``kinematics.peaks`` (fused numba kernel) over designs × all default-population
   subjects × samples × 6 muscles, walking and running;
 * naive: the same closed form as plain numpy broadcasting (``engine="numpy"``);
+* pneumatic: from the per-sample kinematics (``kinematics.evaluate``, not timed) to the six
+  pressures (30 % ankle plantarflexion, 20 % hip flexion assistance; ``pressures.design_pressures``),
+  each muscle's volume and air per stride (``air``) and the valve conductance its profile needs
+  (``valves.conductance_for_profile``), over ``--pneumatic-designs`` designs × the walking
+  population;
 * mujoco / opensim: the paper preset on every subject of both gaits, one model per subject
   height (build time reported, not counted), joint angles set sample by sample, tendon / path
   lengths and velocities read from the engine, peaks reduced in numpy; mujoco_msps is the faster
@@ -50,10 +55,38 @@ def best_rate(fn, work: int, repeat: int) -> float:
     return work / best
 
 
+def pneumatic_rate(gait, batch, repeat: int) -> tuple[float, int]:
+    """(muscle-samples/s, work) of pressures + volume + air + valve conductance for ``batch`` on
+    ``gait`` (kinematics computed once, outside the timing)."""
+    from exodesign.actuators import get_size
+    from exodesign.air import air_per_stride, muscle_volume
+    from exodesign.assistance import AssistWindow, asked_moments
+    from exodesign.kinematics import evaluate
+    from exodesign.pressures import design_pressures
+    from exodesign.valves import conductance_for_profile
+
+    kin = evaluate(batch, gait)
+    kap, arm, l0 = kin.contraction, kin.moment_arm, kin.rest_length[:, None, None, :]
+    asked = asked_moments(gait.moments, gait.phase, [AssistWindow("ankle", "plantarflexion", 0.3, 0.40, 0.62),
+                                                     AssistWindow("hip", "flexion", 0.2, 0.50, 0.75)])
+    size = get_size("20mm")
+    dur = np.asarray(gait.duration_s)[None, :, None]
+
+    def run():
+        res = design_pressures(asked, kap, arm, size.diameter, size.braid_angle, size.k, 0.2e5, size.max_pressure)
+        V = muscle_volume(kap, l0, size.diameter, size.braid_angle)
+        air_per_stride(res.pressure, V, axis=2)
+        conductance_for_profile(res.pressure, V, dur, 7e5, 0.3, axis=2)
+
+    work = int(np.prod(kap.shape))
+    return best_rate(run, work, repeat), work
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--designs", type=int, default=2000)
     ap.add_argument("--naive-designs", type=int, default=200)
+    ap.add_argument("--pneumatic-designs", type=int, default=200)
     ap.add_argument("--repeat", type=int, default=5)
     args = ap.parse_args(argv)
 
@@ -69,6 +102,9 @@ def main(argv=None):
                       args.naive_designs * samples * 6, max(1, args.repeat // 2))
     print(f"exodesign: {args.designs} designs x {samples} subject-samples x 6 muscles: {fast:.3e} muscle-samples/s")
     print(f"naive numpy: {args.naive_designs} designs: {naive:.3e} muscle-samples/s")
+    pneumatic, pn_work = pneumatic_rate(gaits[0], perturbed_batch(args.pneumatic_designs), args.repeat)
+    print(f"pneumatic: {args.pneumatic_designs} designs x {pn_work // (6 * args.pneumatic_designs)} subject-samples "
+          f"x 6 muscles (pressures, volume, air, valve C): {pneumatic:.3e} muscle-samples/s")
 
     engine_rates = {"mujoco": None, "opensim": None}
     from exodesign.engines import EngineUnavailable, throughput
@@ -90,6 +126,7 @@ def main(argv=None):
     out = {
         "exodesign_msps": fast,
         "naive_msps": naive,
+        "pneumatic_msps": pneumatic,
         "mujoco_msps": engine_rates["mujoco"],
         "opensim_msps": engine_rates["opensim"],
         "designs": args.designs,
