@@ -36,6 +36,7 @@ import numpy as np
 from ..errors import GaitDataError
 from .opensim_io import OpenSimTable, read_opensim_table
 from .series import readonly
+from .shape import cross_correlations, likely_cause
 from .validate import check_finite, check_time
 
 MOMENT_NAMES = ("hip_flex_moment", "knee_flex_moment", "ankle_dorsi_moment")
@@ -210,18 +211,9 @@ def reference_moments(gait: str, n_samples: int) -> np.ndarray:
     return np.asarray(gs.moments_per_kg)[gs.has_moments].mean(axis=0)
 
 
-def _corr(a, b) -> float:
-    a = a - a.mean()
-    b = b - b.mean()
-    den = np.sqrt((a * a).sum() * (b * b).sum())
-    return float((a * b).sum() / den) if den > 0 else 0.0
-
-
 def moment_correlations(per_kg, gait: str) -> np.ndarray:
     """C [3, 3]: correlation of the mean cycle's moment j (per_kg [K, T, 3]) with the shipped k."""
-    mean = np.asarray(per_kg, dtype=np.float64).reshape(-1, *np.shape(per_kg)[-2:]).mean(axis=0)
-    ref = reference_moments(gait, mean.shape[0])
-    return np.array([[_corr(mean[:, j], ref[:, k]) for k in range(3)] for j in range(3)])
+    return cross_correlations(per_kg, reference_moments(gait, np.shape(per_kg)[-2]))
 
 
 def check_moments(source: str, per_kg, gait: str, columns=None, shape_check: bool = True) -> None:
@@ -249,13 +241,8 @@ def check_moments(source: str, per_kg, gait: str, columns=None, shape_check: boo
         own = C[j, j]
         if own >= MIN_CORRELATION:
             continue
-        k = max((k for k in range(3) if k != j), key=lambda k: C[j, k])
-        if C[j, k] >= 0.5 and C[k, j] >= 0.5:
-            why = f"it looks like {MOMENT_NAMES[k]} and column {names[k]} like {name}: columns swapped?"
-        elif -own >= 0.5:
-            why = f"its sign looks inverted ({SIGN_HINT[name]})"
-        else:
-            why = "it does not look like this joint's moment in this gait"
+        why = likely_cause(C, j, names, MOMENT_NAMES, SIGN_HINT[name], "it does not look like this joint's moment "
+                                                                       "in this gait")
         raise GaitDataError(source, names[j], f"the mean {gait} cycle correlates {own:.2f} with the shipped "
                                               f"population's {name} (at least {MIN_CORRELATION:g} expected): {why}; "
                                               "if the gait is really this unusual, turn the check off "

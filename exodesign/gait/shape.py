@@ -41,12 +41,32 @@ def _corr(a, b) -> float:
     return float((a * b).sum() / den) if den > 0 else 0.0
 
 
+def cross_correlations(cycles, reference) -> np.ndarray:
+    """C [3, 3]: Pearson correlation of the mean of ``cycles`` [..., T, 3] in column j with
+    ``reference`` [T, 3] in column k."""
+    mean = np.asarray(cycles, dtype=np.float64).reshape(-1, *np.shape(cycles)[-2:]).mean(axis=0)
+    return np.array([[_corr(mean[:, j], reference[:, k]) for k in range(3)] for j in range(3)])
+
+
+def likely_cause(C, j: int, names, kinds, sign_hint: str, unlike: str) -> str:
+    """Why column j (``names``) does not correlate with its own ``kinds[j]`` in C [3, 3]: swapped
+    with another column, an inverted sign (``sign_hint``), or ``unlike``."""
+    own = C[j, j]
+    k = max((k for k in range(3) if k != j), key=lambda k: C[j, k])
+    if C[j, k] >= 0.5 and C[k, j] >= 0.5:
+        return (f"it looks like {kinds[k]} (correlation {C[j, k]:.2f}) and column {names[k]} like {kinds[j]} "
+                f"({C[k, j]:.2f}): columns swapped?")
+    if -own >= 0.5:
+        return f"its sign looks inverted ({sign_hint})"
+    if C[j, k] >= own + 0.4:
+        return f"it looks like {kinds[k]} (correlation {C[j, k]:.2f}): columns swapped?"
+    return unlike
+
+
 def shape_correlations(angles, gait: str) -> np.ndarray:
     """C [3, 3]: correlation of the mean cycle's joint j (angles [C, T, 3] rad) with the shipped
     population's joint k."""
-    mean = np.asarray(angles, dtype=np.float64).reshape(-1, *np.shape(angles)[-2:]).mean(axis=0)
-    ref = reference_cycle(gait, mean.shape[0])
-    return np.array([[_corr(mean[:, j], ref[:, k]) for k in range(3)] for j in range(3)])
+    return cross_correlations(angles, reference_cycle(gait, np.shape(angles)[-2]))
 
 
 def check_joint_shapes(source: str, angles, gait: str, columns=None) -> None:
@@ -57,17 +77,7 @@ def check_joint_shapes(source: str, angles, gait: str, columns=None) -> None:
         own = C[j, j]
         if own >= MIN_CORRELATION:
             continue
-        others = [k for k in range(3) if k != j]
-        k = max(others, key=lambda k: C[j, k])
-        if C[j, k] >= 0.5 and C[k, j] >= 0.5:
-            why = (f"it looks like {JOINT_NAMES[k]} (correlation {C[j, k]:.2f}) and column {names[k]} like "
-                   f"{joint} ({C[k, j]:.2f}): columns swapped?")
-        elif -own >= 0.5:
-            why = f"its sign looks inverted ({SIGN_HINT[joint]})"
-        elif C[j, k] >= own + 0.4:
-            why = f"it looks like {JOINT_NAMES[k]} (correlation {C[j, k]:.2f}): columns swapped?"
-        else:
-            why = "it does not look like a joint angle of this gait"
+        why = likely_cause(C, j, names, JOINT_NAMES, SIGN_HINT[joint], "it does not look like a joint angle of this gait")
         raise GaitDataError(source, names[j], f"the mean {gait} cycle correlates {own:.2f} with the shipped "
                                               f"population's {joint} (at least {MIN_CORRELATION:g} expected; "
                                               f"shipped wearers ≥ 0.65): {why}; if the gait is really this "

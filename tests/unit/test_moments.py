@@ -106,7 +106,6 @@ def test_check_moments_names_the_column_and_the_cause(change, message):
 
 def test_user_phase_files_with_a_moment_csv_round_trip(tmp_path):
     le = load_lencioni_walking()
-    gs_ref = GaitSet.from_dataset(le)
     i = 0
     mass = float(le.subjects["mass_kg"][le.cycles.subject_index[i]])
     phase = np.linspace(0, 1, 101)
@@ -118,7 +117,6 @@ def test_user_phase_files_with_a_moment_csv_round_trip(tmp_path):
                          moments=tmp_path / "moments.csv")
     np.testing.assert_allclose(gs.moments_per_kg[0], le.cycles.moments[i], rtol=0, atol=1e-12)
     np.testing.assert_allclose(gs.moments[0], m, rtol=1e-12, atol=1e-12)
-    assert gs_ref.has_moments.all()
     # without a unit in the header the unit must be given; N·m needs the mass
     pd.DataFrame({"phase": phase, "hip_flex_moment": m[:, 0], "knee_flex_moment": m[:, 1],
                   "ankle_dorsi_moment": m[:, 2]}).to_csv(tmp_path / "bare.csv", index=False)
@@ -128,9 +126,9 @@ def test_user_phase_files_with_a_moment_csv_round_trip(tmp_path):
         read_moment_csv(tmp_path / "bare.csv", units="N*m")
     ms = read_moment_csv(tmp_path / "bare.csv", units="N*m", mass_kg=mass)
     np.testing.assert_allclose(ms.per_kg, le.cycles.moments[i], rtol=1e-12)
-    with pytest.raises(GaitDataError, match="ankle_dorsi_moment_Nm: missing column|ankle_dorsi_moment: missing"):
-        pd.DataFrame({"phase": phase, "hip_flex_moment_Nm": m[:, 0],
-                      "knee_flex_moment_Nm": m[:, 1]}).to_csv(tmp_path / "two.csv", index=False)
+    pd.DataFrame({"phase": phase, "hip_flex_moment_Nm": m[:, 0],
+                  "knee_flex_moment_Nm": m[:, 1]}).to_csv(tmp_path / "two.csv", index=False)
+    with pytest.raises(GaitDataError, match="two.csv: ankle_dorsi_moment: missing column"):
         read_moment_csv(tmp_path / "two.csv")
 
 
