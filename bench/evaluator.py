@@ -29,8 +29,7 @@ from dataclasses import replace
 import numpy as np
 
 from exodesign.gait import load_population
-from exodesign.geometry import DesignBatch
-from exodesign.kinematics import peaks, prepare_gait
+from exodesign.kinematics import DesignBatch, peaks, prepare_gait
 from exodesign.presets import paper_design
 
 

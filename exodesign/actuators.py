@@ -18,14 +18,23 @@ Models (see ``docs/model.md`` and ``docs/actuators.md``):
 from __future__ import annotations
 
 from dataclasses import dataclass
+from types import ModuleType
 
 import numpy as np
 from scipy.optimize import brentq
 
 from exodesign.errors import InputError
 
+numba: ModuleType | None
+try:  # numba is a hard dependency; the fallback keeps the pure-numpy path usable while debugging
+    import numba
+except ImportError:  # pragma: no cover
+    numba = None
+
 __all__ = [
     "mckibben_force",
+    "force_coefficients",
+    "tondu_lopez_force",
     "zero_force_contraction",
     "max_force",
     "opensim_mckibben_parameters",
@@ -105,6 +114,57 @@ def _ab(braid_angle: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     a = 3.0 / np.tan(braid_angle) ** 2
     b = 1.0 / np.sin(braid_angle) ** 2
     return a, b
+
+
+def force_coefficients(pressure, diameter, braid_angle):
+    """(S·p, a, b) of the static force F = S·p·(a(1 − kκ)² − b), without input checks.
+
+    S·p = π D0² p / 4 [N], a = 3/tan²α0, b = 1/sin²α0 [-] (Chou & Hannaford 1996); arrays
+    broadcast. The arguments of :func:`tondu_lopez_force`.
+
+    Parameters
+    ----------
+    pressure : array-like
+        Gauge pressure p [Pa].
+    diameter : array-like
+        Diameter at rest D0 [m].
+    braid_angle : array-like
+        Braid angle at rest α0 [rad].
+    """
+    p, D, alpha = (np.asarray(v, dtype=np.float64) for v in (pressure, diameter, braid_angle))
+    a, b = _ab(alpha)
+    return np.pi * D * D * p / 4.0, a, b
+
+
+def _compiled_scalar(func):
+    """numba-compile ``func`` (nopython, inlined into the kernel that calls it), if numba is there."""
+    if numba is None:  # pragma: no cover
+        return func
+    return numba.njit(fastmath=True, cache=True, nogil=True, inline="always")(func)
+
+
+@_compiled_scalar
+def tondu_lopez_force(kappa, area_p, a, b, k):
+    """Static force [N] of one muscle at one contraction, for compiled kernels (scalars in and out).
+
+    F = S·p·(a(1 − kκ)² − b), and 0 where that is negative (the muscle slack past κ0) or past
+    κ = 1/k (the parabola's spurious second branch): the values of :func:`mckibben_force` with
+    ``clip=True`` (up to the rounding of κ0), without its input checks.
+
+    Parameters
+    ----------
+    kappa : float
+        Contraction κ [-] (> 0 shortening).
+    area_p, a, b : float
+        S·p [N], a, b [-] from :func:`force_coefficients`.
+    k : float
+        Tondu–Lopez factor [-].
+    """
+    g = 1.0 - k * kappa
+    f = area_p * (a * g * g - b)
+    if f < 0.0 or g < 0.0:
+        f = 0.0
+    return f
 
 
 def zero_force_contraction(braid_angle, k=1.0):

@@ -495,12 +495,10 @@ def optimize(study_file, out, resume, overwrite, seed, trials, storage_url, work
         run_dir = _run_dir(study, folder, out)
         require_folder_path(run_dir)
         created = _first_missing(run_dir)
-        from .optimize.runner import run_study
-        from .optimize.run_folder import (check_run_folder, clear_run_folder, recorded_mode_is_deterministic,
-                                          started_but_empty)
+        from .optimize.run_folder import (RunFolder, check_run_folder, clear_run_folder,
+                                          recorded_mode_is_deterministic, started_but_empty)
         from .optimize.storage import stored_url
-        from .optimize.workers import run_workers, workers_mode
-        from .report.optimize_report import write_resolved_study, write_run_folder
+        from .runs import report_run, search
 
         seed_used = study.optimizer.seed if seed is None else seed
         url = storage_url or study.storage
@@ -527,17 +525,12 @@ def optimize(study_file, out, resume, overwrite, seed, trials, storage_url, work
         if overrides or not (run_dir / "study.resolved.yaml").exists():
             # first: a run killed before it ends can still be reported (exodesign report)
             make_folder(run_dir, "--out" if out is not None or not study.output else "output")
-            write_resolved_study(run_dir, study, study_file)
-        n_workers = workers_mode(run_dir, url, workers, resume, deterministic=study.optimizer.deterministic)
+            RunFolder(run_dir).write_resolved_study(study, study_file)
         resume_cmd = " ".join(shlex.quote(a) for a in ["exodesign", "optimize", str(study_file), "--out",
                                                         str(run_dir), "--resume"])
         try:
-            if n_workers is None:
-                result = run_study(study, problem, run_dir, storage_url=url, resume=resume, seed=seed_used,
-                                   trials=trials, progress=None if not quiet else False)
-            else:
-                result = run_workers(study, problem, run_dir, storage_url=url, workers=n_workers, resume=resume,
-                                     seed=seed_used, trials=trials, progress=None if not quiet else False)
+            result = search(study, problem, run_dir, storage_url=url, resume=resume, seed=seed_used, trials=trials,
+                            workers=workers, progress=None if not quiet else False)
         except KeyboardInterrupt:
             click.echo(f"interrupted: finished trials are stored in {run_dir}; continue with --resume", err=True)
             sys.exit(EXIT_INTERRUPTED)
@@ -545,8 +538,8 @@ def optimize(study_file, out, resume, overwrite, seed, trials, storage_url, work
             _fail(f"{run_dir}: the run stopped: cannot write ({_io_why(e)}); every generation stored before is "
                   f"kept — fix it, then `{resume_cmd}`")
         try:
-            write_run_folder(run_dir, study, study_file, problem, result.study, seed=seed_used,
-                             storage_url=result.storage_url, command=cmd, status="completed")
+            report_run(run_dir, study, problem, result.study, study_path=study_file, seed=seed_used,
+                       storage_url=result.storage_url, command=cmd, status="completed")
         except KeyboardInterrupt:
             click.echo(f"interrupted while writing the results: every trial is stored in {run_dir}; write them "
                        f"with `exodesign report {shlex.quote(str(run_dir))}`", err=True)
@@ -596,7 +589,7 @@ def report(run_dir):
 
     matplotlib.use("Agg")
     try:
-        from .report.optimize_report import report_from_run_dir
+        from .runs import report_from_run_dir
 
         summary = report_from_run_dir(run_dir)
     except KeyboardInterrupt:

@@ -18,11 +18,14 @@ foot          distance toward the toes from the      height above the ankle cent
 so the local coordinates are pelvis (offset, along), thigh and shank (offset, −along), foot
 (along, offset). Each coordinate either scales with body height (``"height"``: value·H/H_ref) or
 stays fixed (``"fixed"``: an absolute cuff offset).
+
+This module holds the values and the design-file schema only; what a design gives a wearer (path
+and tendon lengths, designs as arrays: ``DesignBatch``) is computed in :mod:`exodesign.kinematics`.
 """
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
@@ -30,8 +33,9 @@ import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from .anthropometry import HEIGHT_RATIOS, PAPER_MEAN_HEIGHT_M
+from .anthropometry import PAPER_MEAN_HEIGHT_M
 from .errors import DesignError, field_and_message
+from .files import write_text
 
 SEGMENTS = ("pelvis", "thigh", "shank", "foot")
 JOINTS = ("hip", "knee", "ankle")
@@ -205,7 +209,8 @@ class Design:
         has its ``standing_length_change`` ε0 there (l* = L_subject(0) − l0·(1 + ε0); ε0 = 0 is
         the paper's rule, the muscle at rest); ``"fixed"``: one tendon length per muscle
         for every wearer (``Muscle.tendon_length`` or, if None, the value the standing rule
-        gives at the reference height, ε0 included).
+        gives at the reference height, ε0 included). The lengths a wearer gets:
+        :func:`exodesign.kinematics.design_tendon_lengths`.
     """
 
     muscles: tuple[Muscle, ...]
@@ -255,33 +260,6 @@ class Design:
     def muscle(self, name: str) -> Muscle:
         return self.muscles[MUSCLE_NAMES.index(name)]
 
-    def standing_path_lengths(self, height=None) -> np.ndarray:
-        """Path lengths in the standing pose L(0) [..., 6] m for body height(s) [m]."""
-        from .kinematics import path_coefficients  # geometry -> kinematics is a one-way call at run time
-
-        h = np.asarray(self.reference_height if height is None else height, dtype=np.float64)
-        co = path_coefficients(DesignBatch.from_designs([replace(self, tendon="standing")]), h.reshape(-1))
-        return co.length(np.zeros(3))[0].reshape(h.shape + (6,))
-
-    def tendon_lengths(self, height=None) -> np.ndarray:
-        """Tendon lengths l* [..., 6] m a wearer of the given height gets under this design."""
-        h = self.reference_height if height is None else height
-        if self.tendon == "standing":
-            return self._standing_tendons(h)
-        ref = self._standing_tendons(self.reference_height)
-        fixed = np.array([ref[i] if m.tendon_length is None else m.tendon_length for i, m in enumerate(self.muscles)])
-        return np.broadcast_to(fixed, np.shape(h) + (6,)).copy()
-
-    def _standing_tendons(self, height) -> np.ndarray:
-        """The standing rule l* = L(0) − l0·(1 + ε0) [..., 6] m for wearers of ``height`` [m]."""
-        return self.standing_path_lengths(height) - self.rest_lengths * (1.0 + self.standing_length_changes)
-
-    def with_tendons_from_standing(self) -> "Design":
-        """Copy with every ``tendon_length`` set from the standing pose at the reference height
-        (the tendons the ``"standing"`` rule gives a wearer of the reference height)."""
-        lt = self._standing_tendons(self.reference_height)
-        return replace(self, muscles=tuple(replace(m, tendon_length=float(t)) for m, t in zip(self.muscles, lt)))
-
     # ---- files -------------------------------------------------------------------------------
     def to_dict(self) -> dict:
         """Plain dict in the design-file layout (SI units, named keys)."""
@@ -291,7 +269,7 @@ class Design:
 
         muscles = {}
         for m in self.muscles:
-            d = {"origin": att(m.origin)}
+            d: dict[str, object] = {"origin": att(m.origin)}
             if m.via:
                 d["via"] = [att(v) for v in m.via]
             d["insertion"] = att(m.insertion)
@@ -318,7 +296,7 @@ class Design:
                 f"(pelvic tilt = {math.degrees(self.pelvic_tilt):.6g} deg)\n")
         text += yaml.safe_dump(self.to_dict(), sort_keys=False, default_flow_style=None, width=100)
         if path is not None:
-            _atomic_write_text(Path(path), text)
+            write_text(Path(path), text)
         return text
 
     @classmethod
@@ -347,12 +325,6 @@ class Design:
         if not isinstance(data, dict):
             raise DesignError(str(path), None, "expected a mapping at the top level")
         return cls.from_dict(data, source=str(path))
-
-
-def _atomic_write_text(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
 
 
 # ---- file schema (pydantic): validation with field paths ---------------------------------------
@@ -424,7 +396,11 @@ class DesignFile(_Strict):
         return self
 
     def to_design(self) -> Design:
-        tilt = self.pelvic_tilt_rad if self.pelvic_tilt_rad is not None else math.radians(self.pelvic_tilt_deg)
+        if self.pelvic_tilt_rad is not None:
+            tilt = self.pelvic_tilt_rad
+        else:
+            assert self.pelvic_tilt_deg is not None     # _tilt: exactly one of the two is given
+            tilt = math.radians(self.pelvic_tilt_deg)
         muscles = tuple(
             Muscle(
                 name=n,
@@ -441,94 +417,3 @@ class DesignFile(_Strict):
         )
         return Design(muscles=muscles, pelvic_tilt=tilt, reference_height=self.reference_height_m,
                       tendon=self.tendon, name=self.name, description=self.description)
-
-
-# ---- batches of designs as arrays --------------------------------------------------------------
-@dataclass(frozen=True)
-class DesignBatch:
-    """B designs as arrays, the form the vectorised evaluator takes.
-
-    Path points are split into the chain on the proximal segment (origin, proximal via points)
-    and the chain on the distal segment (distal via points, insertion), each in its segment's
-    frame **relative to the spanned joint's centre**; chains are padded by repeating their end
-    point next to the joint (a zero-length piece). A point at body height H is
-    ``scaled·(H/reference_height) + fixed``.
-
-    Attributes
-    ----------
-    prox_scaled, prox_fixed : ndarray [B, 6, Np, 2] m
-        Proximal chain, ordered away from the joint → toward it (last point is next to the joint).
-    dist_scaled, dist_fixed : ndarray [B, 6, Nd, 2] m
-        Distal chain, ordered from the joint outward (first point is next to the joint).
-    pelvic_tilt : ndarray [B] rad
-    reference_height : ndarray [B] m
-    rest_length : ndarray [B, 6] m
-    tendon_length : ndarray [B, 6] m, NaN where the tendon comes from the standing pose
-    standing_length_change : ndarray [B, 6] or None
-        ε0 of standing-set tendons (None: 0).
-    """
-
-    prox_scaled: np.ndarray
-    prox_fixed: np.ndarray
-    dist_scaled: np.ndarray
-    dist_fixed: np.ndarray
-    pelvic_tilt: np.ndarray
-    reference_height: np.ndarray
-    rest_length: np.ndarray
-    tendon_length: np.ndarray
-    standing_length_change: np.ndarray | None = None
-
-    @property
-    def n_designs(self) -> int:
-        return self.pelvic_tilt.shape[0]
-
-    @classmethod
-    def from_designs(cls, designs) -> "DesignBatch":
-        """Stack Design objects (tendon lengths resolved per ``Design.tendon``)."""
-        designs = [designs] if isinstance(designs, Design) else list(designs)
-        chains = [[_chains(m, i, d.reference_height) for i, m in enumerate(d.muscles)] for d in designs]
-        n_p = max(len(p) for row in chains for p, _ in row)
-        n_d = max(len(q) for row in chains for _, q in row)
-        B = len(designs)
-        ps, pf = np.zeros((B, 6, n_p, 2)), np.zeros((B, 6, n_p, 2))
-        ds, df = np.zeros((B, 6, n_d, 2)), np.zeros((B, 6, n_d, 2))
-        for b, row in enumerate(chains):
-            for i, (prox, dist) in enumerate(row):
-                prox = [prox[0]] * (n_p - len(prox)) + prox      # pad away from the joint
-                dist = dist + [dist[-1]] * (n_d - len(dist))
-                for k, (s, f) in enumerate(prox):
-                    ps[b, i, k], pf[b, i, k] = s, f
-                for k, (s, f) in enumerate(dist):
-                    ds[b, i, k], df[b, i, k] = s, f
-        tendon = np.full((B, 6), np.nan)
-        batch = cls(ps, pf, ds, df,
-                    pelvic_tilt=np.array([d.pelvic_tilt for d in designs], float),
-                    reference_height=np.array([d.reference_height for d in designs], float),
-                    rest_length=np.array([d.rest_lengths for d in designs], float),
-                    tendon_length=tendon,
-                    standing_length_change=np.array([d.standing_length_changes for d in designs], float))
-        fixed = [b for b, d in enumerate(designs) if d.tendon == "fixed"]
-        if fixed:
-            for b in fixed:
-                tendon[b] = designs[b].tendon_lengths()
-        return batch
-
-
-def _chains(m: Muscle, i: int, reference_height: float):
-    """(proximal chain, distal chain) of (scaled, fixed) local points relative to the joint."""
-    prox_seg, dist_seg = muscle_segments(i)
-    # the spanned joint lies one segment length below the proximal segment's own origin; segment
-    # lengths scale with height, so the shift belongs to the scaled part [m at reference height]
-    joint_offset = reference_height * {"pelvis": 0.0, "thigh": HEIGHT_RATIOS["thigh"],
-                                       "shank": HEIGHT_RATIOS["shank"]}[prox_seg]
-    prox, dist = [], []
-    for p in m.points:
-        s, f = p.local_parts()
-        if p.segment == prox_seg:
-            s = s.copy()
-            s[1] += joint_offset  # shift origin from the segment's proximal joint to the spanned joint
-            prox.append((s, f))
-        else:
-            dist.append((s, f))
-    return prox, dist
-

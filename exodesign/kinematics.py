@@ -15,17 +15,28 @@ dL/dt = dL/dθ · dθ/dt, moment arms r = −dL/dθ (OpenSim's sign). The joint 
 through cos θ, sin θ and dθ/dt, which depend on the gait data alone and are computed once
 (:func:`prepare_gait`).
 
+Designs enter as arrays (:class:`DesignBatch`). The tendon a wearer gets is resolved in one place:
+a ``"fixed"`` design's own tendon, else the standing rule l* = L(0) − l0·(1 + ε0)
+(:func:`standing_tendons`), for batches (:func:`tendon_lengths`, :func:`peaks`) and for one
+design at given heights (:func:`design_tendon_lengths`, :func:`standing_path_lengths`,
+:func:`with_tendons_from_standing`). The torque kernel's force is
+:func:`exodesign.actuators.tondu_lopez_force`.
+
 Shapes: B designs, S subjects, T samples per cycle, 6 muscles, 3 joints.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from types import ModuleType
 
 import numpy as np
 
+from .actuators import force_coefficients, tondu_lopez_force
+from .anthropometry import HEIGHT_RATIOS
 from .errors import InputError
-from .geometry import MUSCLE_JOINT, DesignBatch
+from .geometry import MUSCLE_JOINT, Design, Muscle, muscle_segments
 
+numba: ModuleType | None
 try:  # numba is a hard dependency; the fallback keeps the pure-numpy path usable while debugging
     import numba
 except ImportError:  # pragma: no cover
@@ -35,6 +46,96 @@ except ImportError:  # pragma: no cover
 #: Sign that turns each muscle's moment arm r = −dL/dθ into its action's sense [6]:
 #: extensors of hip and knee and the plantar flexor act against the positive joint angle.
 ACTION_SIGN = np.array([-1.0, 1.0, 1.0, -1.0, -1.0, 1.0])
+
+
+# ---- designs as arrays --------------------------------------------------------------
+@dataclass(frozen=True)
+class DesignBatch:
+    """B designs as arrays, the form the vectorised evaluator takes.
+
+    Path points are split into the chain on the proximal segment (origin, proximal via points)
+    and the chain on the distal segment (distal via points, insertion), each in its segment's
+    frame **relative to the spanned joint's centre**; chains are padded by repeating their end
+    point next to the joint (a zero-length piece). A point at body height H is
+    ``scaled·(H/reference_height) + fixed``.
+
+    Attributes
+    ----------
+    prox_scaled, prox_fixed : ndarray [B, 6, Np, 2] m
+        Proximal chain, ordered away from the joint → toward it (last point is next to the joint).
+    dist_scaled, dist_fixed : ndarray [B, 6, Nd, 2] m
+        Distal chain, ordered from the joint outward (first point is next to the joint).
+    pelvic_tilt : ndarray [B] rad
+    reference_height : ndarray [B] m
+    rest_length : ndarray [B, 6] m
+    tendon_length : ndarray [B, 6] m, NaN where the tendon comes from the standing pose
+    standing_length_change : ndarray [B, 6] or None
+        ε0 of standing-set tendons (None: 0).
+    """
+
+    prox_scaled: np.ndarray
+    prox_fixed: np.ndarray
+    dist_scaled: np.ndarray
+    dist_fixed: np.ndarray
+    pelvic_tilt: np.ndarray
+    reference_height: np.ndarray
+    rest_length: np.ndarray
+    tendon_length: np.ndarray
+    standing_length_change: np.ndarray | None = None
+
+    @property
+    def n_designs(self) -> int:
+        return self.pelvic_tilt.shape[0]
+
+    @classmethod
+    def from_designs(cls, designs) -> "DesignBatch":
+        """Stack Design objects (tendon lengths resolved per ``Design.tendon``: NaN for standing-set
+        tendons, :func:`design_tendon_lengths` at the reference height for fixed ones)."""
+        designs = [designs] if isinstance(designs, Design) else list(designs)
+        chains = [[_chains(m, i, d.reference_height) for i, m in enumerate(d.muscles)] for d in designs]
+        n_p = max(len(p) for row in chains for p, _ in row)
+        n_d = max(len(q) for row in chains for _, q in row)
+        B = len(designs)
+        ps, pf = np.zeros((B, 6, n_p, 2)), np.zeros((B, 6, n_p, 2))
+        ds, df = np.zeros((B, 6, n_d, 2)), np.zeros((B, 6, n_d, 2))
+        for b, row in enumerate(chains):
+            for i, (prox, dist) in enumerate(row):
+                prox = [prox[0]] * (n_p - len(prox)) + prox      # pad away from the joint
+                dist = dist + [dist[-1]] * (n_d - len(dist))
+                for k, (s, f) in enumerate(prox):
+                    ps[b, i, k], pf[b, i, k] = s, f
+                for k, (s, f) in enumerate(dist):
+                    ds[b, i, k], df[b, i, k] = s, f
+        tendon = np.full((B, 6), np.nan)
+        batch = cls(ps, pf, ds, df,
+                    pelvic_tilt=np.array([d.pelvic_tilt for d in designs], float),
+                    reference_height=np.array([d.reference_height for d in designs], float),
+                    rest_length=np.array([d.rest_lengths for d in designs], float),
+                    tendon_length=tendon,
+                    standing_length_change=np.array([d.standing_length_changes for d in designs], float))
+        for b, d in enumerate(designs):
+            if d.tendon == "fixed":
+                tendon[b] = _fixed_tendons(d)
+        return batch
+
+
+def _chains(m: Muscle, i: int, reference_height: float):
+    """(proximal chain, distal chain) of (scaled, fixed) local points relative to the joint."""
+    prox_seg, dist_seg = muscle_segments(i)
+    # the spanned joint lies one segment length below the proximal segment's own origin; segment
+    # lengths scale with height, so the shift belongs to the scaled part [m at reference height]
+    joint_offset = reference_height * {"pelvis": 0.0, "thigh": HEIGHT_RATIOS["thigh"],
+                                       "shank": HEIGHT_RATIOS["shank"]}[prox_seg]
+    prox, dist = [], []
+    for p in m.points:
+        s, f = p.local_parts()
+        if p.segment == prox_seg:
+            s = s.copy()
+            s[1] += joint_offset  # shift origin from the segment's proximal joint to the spanned joint
+            prox.append((s, f))
+        else:
+            dist.append((s, f))
+    return prox, dist
 
 
 def as_batch(designs) -> DesignBatch:
@@ -124,17 +225,63 @@ def path_coefficients(designs, heights) -> PathCoefficients:
     return PathCoefficients(a=a, b=b, c=c, const=const)
 
 
+# ---- tendons: the standing rule and the one resolver ---------------------------------------------
 def standing_tendons(batch: DesignBatch, standing_length) -> np.ndarray:
-    """l* = L(0) − l0·(1 + ε0) [B, S, 6] m for path lengths in the standing pose [B, S, 6] m."""
+    """The standing rule l* = L(0) − l0·(1 + ε0) [B, S, 6] m for path lengths in the standing pose
+    [B, S, 6] m (the only place it is written)."""
     eps0 = 0.0 if batch.standing_length_change is None else batch.standing_length_change[:, None, :]
     return standing_length - batch.rest_length[:, None, :] * (1.0 + eps0)
 
 
-def tendon_lengths(batch: DesignBatch, coeffs: PathCoefficients) -> np.ndarray:
-    """Tendon length l* [B, S, 6] m each wearer gets: the design's fixed value, or from standing."""
-    standing = standing_tendons(batch, coeffs.standing_length)
+def _resolved_tendons(batch: DesignBatch, standing_length) -> np.ndarray:
+    """l* [B, S, 6] m: the batch's fixed tendon where it has one, else the standing rule at the
+    wearers' standing path lengths [B, S, 6] m."""
+    standing = standing_tendons(batch, standing_length)
     fixed = np.broadcast_to(batch.tendon_length[:, None, :], standing.shape)
     return np.where(np.isnan(fixed), standing, fixed)
+
+
+def tendon_lengths(batch: DesignBatch, coeffs: PathCoefficients) -> np.ndarray:
+    """Tendon length l* [B, S, 6] m each wearer gets: the design's fixed value, or from standing."""
+    return _resolved_tendons(batch, coeffs.standing_length)
+
+
+def standing_path_lengths(design: Design, height=None) -> np.ndarray:
+    """Path lengths in the standing pose L(0) [..., 6] m of ``design`` for body height(s) [...] m
+    (default: the design's reference height)."""
+    h = np.asarray(design.reference_height if height is None else height, dtype=np.float64)
+    co = path_coefficients(DesignBatch.from_designs([replace(design, tendon="standing")]), h.reshape(-1))
+    return co.standing_length[0].reshape(h.shape + (6,))
+
+
+def _standing_design_tendons(design: Design, height) -> np.ndarray:
+    """The standing rule for the wearers of ``height`` [...] m of one design: l* [..., 6] m."""
+    h = np.asarray(height, dtype=np.float64)
+    batch = DesignBatch.from_designs([replace(design, tendon="standing")])
+    return standing_tendons(batch, path_coefficients(batch, h.reshape(-1)).standing_length)[0].reshape(h.shape + (6,))
+
+
+def _fixed_tendons(design: Design) -> np.ndarray:
+    """l* [6] m of a ``"fixed"`` design: each ``Muscle.tendon_length``, or where None the standing
+    rule at the reference height."""
+    ref = _standing_design_tendons(design, design.reference_height)
+    return np.array([ref[i] if m.tendon_length is None else m.tendon_length for i, m in enumerate(design.muscles)])
+
+
+def design_tendon_lengths(design: Design, height=None) -> np.ndarray:
+    """Tendon lengths l* [..., 6] m a wearer of body height(s) [...] m gets under ``design``
+    (default: the reference height): ``"standing"`` — the standing rule l* = L(0) − l0·(1 + ε0) at
+    that height; ``"fixed"`` — the design's tendons whatever the height."""
+    h = np.asarray(design.reference_height if height is None else height, dtype=np.float64)
+    batch = DesignBatch.from_designs([design])
+    return tendon_lengths(batch, path_coefficients(batch, h.reshape(-1)))[0].reshape(h.shape + (6,))
+
+
+def with_tendons_from_standing(design: Design) -> Design:
+    """Copy of ``design`` with every ``tendon_length`` set from the standing pose at the reference
+    height (the tendons the ``"standing"`` rule gives a wearer of the reference height) [m]."""
+    lt = _standing_design_tendons(design, design.reference_height)
+    return replace(design, muscles=tuple(replace(m, tendon_length=float(t)) for m, t in zip(design.muscles, lt)))
 
 
 @dataclass(frozen=True)
@@ -422,6 +569,8 @@ if numba is not None:
                 vmax[bi, s, m] = 0.5 * np.sqrt(wv)
                 rmin[bi, s, m] = 0.5 * np.sqrt(rm) if rm >= 0.0 else -0.5 * np.sqrt(-rm)
 
+    # tondu_lopez_force is inlined from actuators.py: numba's on-disk cache keys on this file only,
+    # so a change there needs this file touched (or __pycache__/*.nbi cleared) to recompile.
     @numba.njit(parallel=True, fastmath=True, cache=True, nogil=True)
     def _capacity_kernel(ps, pf, ds, df, tilt, href, heights, cos, sin, window, m, sign,
                          rest, tendon, area_p, fa, fb, fk, clip, out):  # pragma: no cover - compiled
@@ -448,10 +597,7 @@ if numba is not None:
                 root = np.sqrt(max(aa + bb * co + cc * si, 1e-300))
                 r = -sign * (cc * co - bb * si) / (2.0 * root)      # moment arm in the action's sense
                 kappa = (l0 - (const + root - lt)) / l0
-                g = 1.0 - fk[bi] * kappa
-                f = area_p[bi] * (fa[bi] * g * g - fb[bi])
-                if f < 0.0 or g < 0.0:
-                    f = 0.0
+                f = tondu_lopez_force(kappa, area_p[bi], fa[bi], fb[bi], fk[bi])
                 tau = (max(r, 0.0) if clip else r) * f
                 worst = min(worst, tau)
             out[bi, s] = worst
@@ -491,8 +637,7 @@ def peaks(designs, gait, rates=None, heights=None, *, engine: str = "numba") -> 
         vmax = 0.5 * np.sqrt(w2u)
     else:
         raise ValueError(f"engine must be 'numba' or 'numpy', got {engine!r}")
-    fixed = np.broadcast_to(batch.tendon_length[:, None, :], lstand.shape)
-    tendon = np.where(np.isnan(fixed), standing_tendons(batch, lstand), fixed)
+    tendon = _resolved_tendons(batch, lstand)
     return Peaks(path_length_max=lmax, path_length_min=lmin, velocity_max_abs=vmax,
                  tendon_length=tendon, rest_length=batch.rest_length, path_length_standing=lstand,
                  moment_arm_min=rmin)
@@ -504,7 +649,8 @@ def torque_capacity(designs, gait, muscle: int, rest_length, tendon_length, wind
 
     At every sample of the window: τ = max(0, sign·r)·F(κ, p), with the moment arm r, the
     contraction κ from the given rest and tendon lengths, and the Tondu–Lopez force F at
-    ``pressure``; the minimum over the window.
+    ``pressure`` (:func:`exodesign.actuators.tondu_lopez_force`, 0 when slack); the minimum over
+    the window.
 
     Parameters
     ----------
@@ -525,8 +671,7 @@ def torque_capacity(designs, gait, muscle: int, rest_length, tendon_length, wind
     B = batch.n_designs
     vec = lambda v: np.ascontiguousarray(np.broadcast_to(np.asarray(v, np.float64), (B,)))  # noqa: E731
     p, D, alpha, kk = vec(pressure), vec(diameter), vec(braid_angle), vec(k)
-    area_p = np.pi * D * D * p / 4.0
-    fa, fb = 3.0 / np.tan(alpha) ** 2, 1.0 / np.sin(alpha) ** 2
+    area_p, fa, fb = force_coefficients(p, D, alpha)
     out = np.empty((B, prep.n_subjects))
     _capacity_kernel(batch.prox_scaled, batch.prox_fixed, batch.dist_scaled, batch.dist_fixed,
                      batch.pelvic_tilt, batch.reference_height, prep.heights, prep.cos, prep.sin,

@@ -29,6 +29,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .actuators import force_coefficients
+
 
 def force_per_pressure(contraction, diameter, braid_angle, k=1.0) -> np.ndarray:
     """g = F/p [N/Pa] of the Tondu–Lopez law at contraction κ [-] (> 0 shortening):
@@ -36,11 +38,9 @@ def force_per_pressure(contraction, diameter, braid_angle, k=1.0) -> np.ndarray:
 
     contraction [...] -, diameter [m], braid_angle [rad], k [-] (broadcast)."""
     kappa = np.asarray(contraction, dtype=np.float64)
-    D = np.asarray(diameter, dtype=np.float64)
-    alpha = np.asarray(braid_angle, dtype=np.float64)
-    a = 3.0 / np.tan(alpha) ** 2
-    b = 1.0 / np.sin(alpha) ** 2
-    return np.pi * D * D / 4.0 * (a * (1.0 - np.asarray(k, dtype=np.float64) * kappa) ** 2 - b)
+    area, a, b = force_coefficients(1.0, np.asarray(diameter, dtype=np.float64),
+                                    np.asarray(braid_angle, dtype=np.float64))
+    return area * (a * (1.0 - np.asarray(k, dtype=np.float64) * kappa) ** 2 - b)
 
 
 @dataclass(frozen=True)

@@ -29,8 +29,8 @@ import numpy as np
 from scipy.stats import norm, qmc
 
 from .anthropometry import HEIGHT_RATIOS
-from .geometry import SEGMENTS, Design, DesignBatch, muscle_segments
-from .kinematics import peaks
+from .geometry import SEGMENTS, Design, muscle_segments
+from .kinematics import DesignBatch, peaks
 from .sizing import LIMIT_TOLERANCE, within_limits
 
 __all__ = ["FitDraws", "PointMap", "point_map", "draw_fit_errors", "displace", "fit_shares", "FitShares"]
@@ -157,7 +157,7 @@ def displace(batch: DesignBatch, draws: FitDraws, points: PointMap) -> DesignBat
     shank (ankle muscles). Rest lengths, tendons and ε0 are repeated unchanged.
     """
     B, D = batch.n_designs, draws.n_draws
-    rep = lambda a: None if a is None else np.repeat(np.broadcast_to(a, (B,) + np.shape(a)[1:]), D, axis=0)  # noqa: E731
+    rep = lambda a: np.repeat(np.broadcast_to(a, (B,) + np.shape(a)[1:]), D, axis=0)  # noqa: E731
     arrays = {n: rep(getattr(batch, n)) for n in ("prox_scaled", "prox_fixed", "dist_scaled", "dist_fixed")}
     tile = lambda v: np.tile(v, B)  # noqa: E731  (draw d of design b sits at b·D + d)
     for p, (i, k, chain, idx, segment) in enumerate(points.entries):
@@ -174,7 +174,8 @@ def displace(batch: DesignBatch, draws: FitDraws, points: PointMap) -> DesignBat
             arrays["prox_scaled"][:, i, :, 1] += shift[:, 0]
     return replace(batch, **arrays, pelvic_tilt=rep(batch.pelvic_tilt) + tile(draws.pelvic_tilt),
                    reference_height=rep(batch.reference_height), rest_length=rep(batch.rest_length),
-                   tendon_length=rep(batch.tendon_length), standing_length_change=rep(batch.standing_length_change))
+                   tendon_length=rep(batch.tendon_length),
+                   standing_length_change=None if batch.standing_length_change is None else rep(batch.standing_length_change))
 
 
 @dataclass(frozen=True)

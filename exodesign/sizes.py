@@ -10,9 +10,9 @@ rest of exodesign (``along_scaling``/``offset_scaling`` of the base design).
 
 The population at a grid height h_k is the study's population **rescaled** to h_k (every subject
 given height h_k: joint angles and cycle durations kept, segment lengths and attachments follow
-the height, body mass kept, ``mass="keep"`` as :func:`exodesign.optimize.setup._resample` does,
-or scaled at constant BMI, ``mass="bmi"``), or, with
-``mode="binned"``, the subjects whose own height falls in the bin around h_k.
+the height, body mass kept, ``mass="keep"`` as :func:`exodesign.gait.population.resample_gaitset`
+does, or scaled at constant BMI, ``mass="bmi"``; :func:`~exodesign.gait.population.rescale_gaitset`),
+or, with ``mode="binned"``, the subjects whose own height falls in the bin around h_k.
 
 **Feasibility of a piece.** The raw table T[g, i, j] says whether the study's problem
 (:class:`exodesign.optimize.problem.Problem`) evaluated on the union of the wearers of grid
@@ -36,8 +36,8 @@ downward-closed family the greedy rule — from the lowest uncovered grid point 
 [p, R(p)] with R(p) = max_g max{j : F[g,p,j]} — is optimal (proof in ``docs/sweep_sizes.md``:
 after k pieces the greedy covers at least as far as any k pieces can). A grid point no
 candidate can serve is reported uncovered; no piece can contain it, so the cover splits there
-and stays optimal on each side. :func:`brute_force_cover` enumerates subsets (the tests'
-reference).
+and stays optimal on each side. The covering itself is :mod:`exodesign.cover` (pure
+combinatorics; :func:`~exodesign.cover.brute_force_cover` enumerates subsets, the tests' reference).
 
 Everything here is pure (arrays and problems in, results out); :func:`size_chart` is the entry
 point, :func:`check_fixed_design` evaluates one design with fixed rest lengths across heights.
@@ -45,14 +45,15 @@ point, :func:`check_fixed_design` evaluates one design with fixed rest lengths a
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from itertools import combinations
 
 import numpy as np
 import pandas as pd
 
+from .cover import certificate, greedy_cover, servable
+from .gait.population import concat_gaitsets, rescale_gaitset, take_subjects
 from .geometry import MUSCLE_NAMES
+from .sizing import BOUND_TEXT, SizingLimits, rest_length_bounds
 
-MASS_RULES = ("bmi", "keep")
 MODES = ("rescale", "binned")
 #: Default grid of the size chart [m]: 150–200 cm every 2.5 cm.
 DEFAULT_HEIGHTS_M = np.round(np.arange(1.50, 2.00 + 1e-9, 0.025), 6)
@@ -62,53 +63,6 @@ FEAS_TOL = 1e-9
 
 
 # ---- populations at a height ------------------------------------------------------------------
-def rescale_gaitset(gs, height_m: float, mass: str = "keep"):
-    """The GaitSet with every subject given body height ``height_m`` [m].
-
-    Joint angles, rates and cycle durations stay each subject's own; segment lengths and
-    attachments follow the height (the kinematics scale with ``height_m``). ``mass="bmi"``
-    scales each body mass by (height_m / own height)² (constant BMI), ``"keep"`` keeps it.
-    The subject's own height is kept in ``source_height_m`` (the first rescaling's).
-    """
-    if mass not in MASS_RULES:
-        raise ValueError(f"mass must be one of {MASS_RULES}, got {mass!r}")
-    sub = gs.subjects.copy()
-    h0 = sub["height_m"].to_numpy(dtype=np.float64)
-    if "source_height_m" not in sub:
-        sub["source_height_m"] = h0
-    ratio = float(height_m) / h0
-    sub["height_m"] = np.full(len(sub), float(height_m))
-    if mass == "bmi" and "mass_kg" in sub:
-        sub["mass_kg"] = sub["mass_kg"].to_numpy(dtype=np.float64) * ratio ** 2
-    if "leg_length_m" in sub:
-        sub["leg_length_m"] = pd.to_numeric(sub["leg_length_m"], errors="coerce").to_numpy(dtype=np.float64) * ratio
-    return replace(gs, subjects=sub)
-
-
-def take_subjects(gs, index):
-    """The GaitSet restricted to rows ``index`` (arrays indexed; ``cycles`` left as it is, as
-    :func:`exodesign.optimize.setup._resample` does)."""
-    index = np.asarray(index, dtype=int)
-    take = lambda a: np.asarray(a)[index]  # noqa: E731
-    return replace(gs, subjects=gs.subjects.iloc[index].reset_index(drop=True), angles=take(gs.angles),
-                   angles_sd=take(gs.angles_sd), rates=take(gs.rates), duration_s=take(gs.duration_s),
-                   duration_source=take(gs.duration_source), n_cycles=take(gs.n_cycles),
-                   moments_per_kg=take(gs.moments_per_kg))
-
-
-def concat_gaitsets(sets):
-    """One GaitSet of the subjects of several sets of the same gait and phase grid (rows in order)."""
-    sets = list(sets)
-    if len(sets) == 1:
-        return sets[0]
-    first = sets[0]
-    cat = lambda name: np.concatenate([np.asarray(getattr(s, name)) for s in sets])  # noqa: E731
-    return replace(first, subjects=pd.concat([s.subjects for s in sets], ignore_index=True), angles=cat("angles"),
-                   angles_sd=cat("angles_sd"), rates=cat("rates"), duration_s=cat("duration_s"),
-                   duration_source=cat("duration_source"), n_cycles=cat("n_cycles"),
-                   moments_per_kg=cat("moments_per_kg"))
-
-
 def bin_edges(heights_m) -> np.ndarray:
     """Edges [n + 1] m of the bins around grid heights: midpoints between neighbours, the outer
     bins as wide as their inner half (a single height: ± 2.5 cm)."""
@@ -122,9 +76,10 @@ def bin_edges(heights_m) -> np.ndarray:
 def height_groups(gaits: dict, heights_m, mode: str = "rescale", mass: str = "keep") -> list:
     """The population at each grid height: a list [n] of dicts gait → GaitSet (or None).
 
-    ``rescale``: every subject of ``gaits`` given that height (:func:`rescale_gaitset`);
-    ``binned``: the subjects whose own height lies in the height's bin (:func:`bin_edges`;
-    [low, high), the last bin closed) — None where a gait has nobody there.
+    ``rescale``: every subject of ``gaits`` given that height
+    (:func:`~exodesign.gait.population.rescale_gaitset`); ``binned``: the subjects whose own height
+    lies in the height's bin (:func:`bin_edges`; [low, high), the last bin closed) — None where a
+    gait has nobody there.
     """
     if mode not in MODES:
         raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
@@ -184,7 +139,7 @@ def with_tendon_rule(problem, tendon: str | None = None, tendon_range_m=None):
     from .optimize.problem import Problem
 
     ds = problem.study.design_space
-    upd = {}
+    upd: dict[str, str | tuple[float, float]] = {}
     if tendon is not None:
         if tendon not in ("standing", "per_subject", "shared"):
             raise ValueError(f"tendon must be standing, per_subject or shared, got {tendon!r}")
@@ -197,120 +152,6 @@ def with_tendon_rule(problem, tendon: str | None = None, tendon_range_m=None):
     study = problem.study.model_copy(update={"design_space": ds.model_copy(update=upd)})
     return Problem(study, problem.space, {g: gd.gaitset for g, gd in problem.gaits.items()},
                    holdout=problem.holdout, fit_draws=problem.fit_draws, assist_tables=problem.assist_tables)
-
-
-# ---- covering -----------------------------------------------------------------------------------
-def servable(T) -> np.ndarray:
-    """F [G, n, n] from a raw table T [G, n, n] (upper triangle, i ≤ j): [i, j] is servable when
-    some raw-feasible interval [a, b] ⊇ [i, j] exists (its LP lengths serve the sub-interval)."""
-    T = np.asarray(T, dtype=bool)
-    G, n, _ = T.shape
-    F = np.zeros_like(T)
-    for L in range(n - 1, -1, -1):
-        for i in range(n - L):
-            j = i + L
-            f = T[:, i, j].copy()
-            if i > 0:
-                f |= F[:, i - 1, j]
-            if j < n - 1:
-                f |= F[:, i, j + 1]
-            F[:, i, j] = f
-    return F
-
-
-def downward_closure(T) -> np.ndarray:
-    """The largest downward-closed table inside T: [i, j] counts only if every sub-interval does
-    (``F[g,i,j] = T[g,i,j] ∧ F[g,i+1,j] ∧ F[g,i,j−1]``; a reference for tests)."""
-    T = np.asarray(T, dtype=bool)
-    G, n, _ = T.shape
-    F = np.zeros_like(T)
-    for L in range(n):
-        for i in range(n - L):
-            j = i + L
-            F[:, i, j] = T[:, i, j] if L == 0 else T[:, i, j] & F[:, i + 1, j] & F[:, i, j - 1]
-    return F
-
-
-def certificate(T, g: int, i: int, j: int) -> tuple | None:
-    """The tightest raw-feasible interval (a, b) ⊇ (i, j) of geometry g (shortest, then lowest a)."""
-    T = np.asarray(T, dtype=bool)
-    n = T.shape[1]
-    best = None
-    for a in range(i, -1, -1):
-        for b in range(j, n):
-            if T[g, a, b] and (best is None or (b - a, a) < (best[1] - best[0], best[0])):
-                best = (a, b)
-                break
-    return best
-
-
-def is_downward_closed(F) -> bool:
-    F = np.asarray(F, dtype=bool)
-    return bool(np.array_equal(F, downward_closure(F)))
-
-
-def reach(F) -> np.ndarray:
-    """R [G, n]: the highest grid index j with F[g, p, j] (−1 if geometry g cannot serve p)."""
-    F = np.asarray(F, dtype=bool)
-    G, n, _ = F.shape
-    idx = np.arange(n)
-    return np.where(F.any(axis=2), np.where(F, idx[None, None, :], -1).max(axis=2), -1)
-
-
-def greedy_cover(F, tie_break=None) -> tuple[list, list]:
-    """Minimum cover of the grid points 0 … n−1 by feasible pieces of a downward-closed F [G, n, n].
-
-    Returns (pieces, uncovered): pieces [(g, i, j)] in height order, uncovered grid points (no
-    geometry serves them alone). ``tie_break(candidates, i, j) -> g`` picks among geometries
-    that reach equally far (default: the first).
-    """
-    F = np.asarray(F, dtype=bool)
-    G, n, _ = F.shape
-    R = reach(F)
-    pieces, uncovered = [], []
-    p = 0
-    while p < n:
-        best = int(R[:, p].max()) if G else -1
-        if best < p:
-            uncovered.append(p)
-            p += 1
-            continue
-        cands = [int(g) for g in np.flatnonzero(R[:, p] == best)]
-        g = cands[0] if (tie_break is None or len(cands) == 1) else int(tie_break(cands, p, best))
-        pieces.append((g, p, best))
-        p = best + 1
-    return pieces, uncovered
-
-
-def brute_force_cover(F, max_pieces: int | None = None) -> tuple[int, list]:
-    """The fewest pieces covering every coverable grid point, by exhaustive search (reference).
-
-    Every feasible piece (g, i, j) of F (need not be monotone) is a candidate; subsets of
-    k = 0, 1, 2, … pieces are tried in turn until one covers every grid point that some piece
-    contains (pieces with the same coverage are merged, which changes no count). Exponential:
-    small grids only. Returns (count, one optimal list of (g, i, j)).
-    """
-    F = np.asarray(F, dtype=bool)
-    G, n, _ = F.shape
-    masks = {}
-    for g in range(G):
-        for i in range(n):
-            for j in range(i, n):
-                if F[g, i, j]:
-                    masks.setdefault(sum(1 << q for q in range(i, j + 1)), (g, i, j))
-    coverable = 0                  # every grid point some feasible piece contains
-    for m in masks:
-        coverable |= m
-    items = list(masks.items())
-    limit = len(items) if max_pieces is None else max_pieces
-    for k in range(0, limit + 1):
-        for combo in combinations(items, k):
-            cov = 0
-            for m, _ in combo:
-                cov |= m
-            if cov & coverable == coverable:
-                return k, sorted((p for _, p in combo), key=lambda t: (t[1], t[2]))
-    raise ValueError("no cover within max_pieces")
 
 
 # ---- the feasibility table of real geometries --------------------------------------------------
@@ -347,9 +188,9 @@ def sizing_bounds(problem, x, size_index=None) -> dict:
     Returns {"lower": {name: [6]}, "upper": {name: [6]}, "tendon_range": [6] or None}: l0 must be
     ≥ every lower and ≤ every upper bound (``docs/optimize.md``); with standing tendons the
     wearers' standing path lengths must also fit the tendon range (``tendon_range`` = P − Q ≤ 0).
+    The formulas are those of :func:`exodesign.sizing.rest_length_bounds`.
     """
     from .kinematics import peaks
-    from .sizing import SizingLimits
 
     X = np.atleast_2d(np.asarray(x, dtype=np.float64))[:1]
     batch = problem.space.to_batch(X)
@@ -357,41 +198,16 @@ def sizing_bounds(problem, x, size_index=None) -> dict:
     par = problem.size_parameters(sizes)
     ds = problem.study.design_space
     pk = [peaks(batch, gd.prepared) for gd in problem.gaits.values()]
-    Lmax = np.concatenate([p.path_length_max for p in pk], axis=1)[0]      # [S, 6]
-    Lmin = np.concatenate([p.path_length_min for p in pk], axis=1)[0]
-    L0 = np.concatenate([p.path_length_standing for p in pk], axis=1)[0]
-    lim = SizingLimits.make(*problem.sizing_limits(par), ds.rest_length_m[0], ds.rest_length_m[1],
+    Lmax = np.concatenate([p.path_length_max for p in pk], axis=1)      # [1, S, 6]
+    Lmin = np.concatenate([p.path_length_min for p in pk], axis=1)
+    L0 = np.concatenate([p.path_length_standing for p in pk], axis=1)
+    max_contraction, max_stretch = problem.sizing_limits(par)
+    lim = SizingLimits.make(max_contraction, max_stretch, ds.rest_length_m[0], ds.rest_length_m[1],
                             ds.tendon_length_m[0], ds.tendon_length_m[1])
-    k, s = lim.max_contraction[0], lim.max_stretch[0]
-    t_min, t_max = lim.tendon_min[0], lim.tendon_max[0]
-    r_min, r_max = lim.rest_length_min[0], lim.rest_length_max[0]
-    if ds.tendon == "standing":
-        A, C = (Lmax - L0).max(axis=0), (L0 - Lmin).max(axis=0)
-        P, Q = (L0 - t_max).max(axis=0), (L0 - t_min).min(axis=0)
-        lower = {"stroke": (A + C) / (k + s), "rest_length_min": r_min, "tendon_max": (P + A) / (1.0 + s)}
-        upper = {"rest_length_max": r_max, "tendon_min": (Q - C) / (1.0 - k)}
-        rng = P - Q
-    else:
-        if ds.tendon == "shared":
-            Lx, Ln = Lmax.max(axis=0, keepdims=True), Lmin.min(axis=0, keepdims=True)
-        else:
-            Lx, Ln = Lmax, Lmin
-        lower = {"stroke": ((Lx - Ln) / (k + s)).max(axis=0), "rest_length_min": r_min,
-                 "tendon_max": ((Lx - t_max) / (1.0 + s)).max(axis=0)}
-        upper = {"rest_length_max": r_max, "tendon_min": ((Ln - t_min) / (1.0 - k)).min(axis=0)}
-        rng = None
-    lower = {n: np.broadcast_to(np.asarray(v, float), (6,)).copy() for n, v in lower.items()}
-    upper = {n: np.broadcast_to(np.asarray(v, float), (6,)).copy() for n, v in upper.items()}
-    return {"lower": lower, "upper": upper, "tendon_range": rng}
-
-
-_BOUND_TEXT = {
-    "stroke": "the wearers' stroke (largest lengthening + shortening) over stretch + contraction limits",
-    "rest_length_min": "the rest-length minimum",
-    "tendon_max": "the tallest wearer's tendon ≤ the tendon maximum",
-    "rest_length_max": "the rest-length maximum",
-    "tendon_min": "the shortest wearer's tendon ≥ the tendon minimum",
-}
+    b = rest_length_bounds(Lmax, Lmin, lim, ds.tendon, L0)
+    lower = {n: np.broadcast_to(np.asarray(v, float)[0], (6,)).copy() for n, v in b.lower.items()}
+    upper = {n: np.broadcast_to(np.asarray(v, float)[0], (6,)).copy() for n, v in b.upper.items()}
+    return {"lower": lower, "upper": upper, "tendon_range": None if b.tendon_range is None else b.tendon_range[0]}
 
 
 def sizing_reason(problem, x, size_index, muscle: int) -> str:
@@ -402,8 +218,8 @@ def sizing_reason(problem, x, size_index, muscle: int) -> str:
     lo, hi = b["lower"][lo_name][muscle], b["upper"][hi_name][muscle]
     parts = []
     if lo > hi:
-        parts.append(f"l0 ≥ {1000 * lo:.1f} mm ({_BOUND_TEXT[lo_name]}) but l0 ≤ {1000 * hi:.1f} mm "
-                     f"({_BOUND_TEXT[hi_name]})")
+        parts.append(f"l0 ≥ {1000 * lo:.1f} mm ({BOUND_TEXT[lo_name]}) but l0 ≤ {1000 * hi:.1f} mm "
+                     f"({BOUND_TEXT[hi_name]})")
     rng = b["tendon_range"]
     if rng is not None and rng[muscle] > 0:
         ds = problem.study.design_space
@@ -464,8 +280,8 @@ class SizeChart:
 
     ``raw`` [G, n, n] is the problem's feasibility on each interval's wearers (G candidate
     geometries, n grid heights; False where not evaluated), ``evaluated`` the entries the problem
-    was evaluated for, ``feasible`` = :func:`servable` (raw): the downward-closed table the cover
-    was computed from.
+    was evaluated for, ``feasible`` = :func:`~exodesign.cover.servable` (raw): the downward-closed
+    table the cover was computed from.
     """
 
     heights_m: np.ndarray
@@ -779,12 +595,10 @@ def check_fixed_design(problem, design, heights_m, *, mode: str = "rescale", mas
     Tendons follow the design's rule (``Design.tendon``: ``standing`` — each wearer's tendon set
     standing with the design's ε0; ``fixed`` — its tendon lengths for everybody), computed by
     :func:`exodesign.kinematics.peaks`; limits from the muscles' catalogue sizes and the study's
-    ``limits``; torque capacity by :func:`exodesign.kinematics.torque_capacity`. Grid heights
-    without subjects of every gait (binned mode) give NaN rows (infeasible).
+    ``limits``; torque ratios by :meth:`exodesign.optimize.problem.Problem.torque_ratios`. Grid
+    heights without subjects of every gait (binned mode) give NaN rows (infeasible).
     """
-    from .geometry import DesignBatch
-    from .kinematics import peaks, prepare_gait, torque_capacity
-    from .study import ACTION_MUSCLE
+    from .kinematics import DesignBatch, peaks, prepare_gait
 
     heights_m = np.asarray(heights_m, dtype=np.float64)
     if groups is None:
@@ -817,17 +631,8 @@ def check_fixed_design(problem, design, heights_m, *, mode: str = "rescale", mas
         marm[k] = np.min([p.moment_arm_min[0].min(axis=0) for p in pk.values()], axis=0)
         for g, p in pk.items():
             vel[g][k] = p.velocity_max_abs[0].max(axis=0)
-        for q, req in enumerate(reqs):
-            gd = problem.gaits[req.gait]
-            m = ACTION_MUSCLE[req.action]
-            pct = 100.0 * gd.phase
-            window = (pct >= req.phase_percent[0]) & (pct <= req.phase_percent[1])
-            cap = torque_capacity(batch, prepared[req.gait], m, l0[m:m + 1], pk[req.gait].tendon_length[:, :, m],
-                                  window, pressure=par["max_pressure"][:, m], diameter=par["diameter"][:, m],
-                                  braid_angle=par["braid_angle"][:, m], k=par["k"][:, m])
-            mass_kg = np.asarray(grp[req.gait].mass_kg, float)
-            need = problem.required_torque(req, mass_kg)
-            ratio[k, q] = float((cap[0] / need).min())
+        ratio[k] = problem.torque_ratios(batch, l0[None, :], {g: p.tendon_length for g, p in pk.items()}, par,
+                                         prepared=prepared, mass_kg={g: grp[g].mass_kg for g in problem.gaits})[0]
         G[k] = np.concatenate([kap[k] - klim, st[k] - slim, t_lo - tmin[k], tmax[k] - t_hi,
                                problem.min_moment_arm - marm[k], 1.0 - ratio[k]])
     return FixedDesignCheck(heights_m=heights_m, constraint_names=tuple(names), G=G, max_contraction=kap,

@@ -122,6 +122,97 @@ class Sizing:
         return self.violation <= 0.0
 
 
+#: The bounds on l0 (:func:`rest_length_bounds`'s names), in words.
+BOUND_TEXT = {
+    "stroke": "the wearers' stroke (largest lengthening + shortening) over stretch + contraction limits",
+    "rest_length_min": "the rest-length minimum",
+    "tendon_max": "the tallest wearer's tendon ≤ the tendon maximum",
+    "rest_length_max": "the rest-length maximum",
+    "tendon_min": "the shortest wearer's tendon ≥ the tendon minimum",
+}
+
+
+@dataclass(frozen=True)
+class RestLengthBounds:
+    """The bounds on the rest length l0 the closed form is made of (module docstring), [B, 6] m.
+
+    Attributes
+    ----------
+    lower : dict name → ndarray [B, 6] m
+        ``stroke`` (ΔL/(κ + s), standing: (A + C)/(κ + s)), ``rest_length_min``, ``tendon_max``
+        ((Lmax − t_max)/(1 + s), standing: (P + A)/(1 + s)); l0* is their maximum, in this order
+        (the first one reaching it names the binding bound).
+    upper : dict name → ndarray [B, 6] m
+        ``rest_length_max``, ``tendon_min`` ((Lmin − t_min)/(1 − κ), standing: (Q − C)/(1 − κ)).
+    tendon_range : ndarray [B, 6] m or None
+        Standing tendons: P − Q (≤ 0: the wearers' standing path lengths fit the tendon range).
+    standing : dict or None
+        Standing tendons: A, C, P, Q [B, 6] m of the module docstring.
+    """
+
+    lower: dict
+    upper: dict
+    tendon_range: np.ndarray | None = None
+    standing: dict | None = None
+
+
+def _grouped(Lmax, Lmin, tendon: str):
+    """The path-length extremes the limits apply to: per subject, or over all subjects (shared)."""
+    if tendon == "shared":
+        return Lmax.max(axis=1, keepdims=True), Lmin.min(axis=1, keepdims=True)
+    if tendon == "per_subject":
+        return Lmax, Lmin
+    raise ValueError(f"tendon must be one of {TENDON_MODES}, got {tendon!r}")
+
+
+def _per_design(a):
+    """[B, 6] → [B, 1, 6] (limits per design against arrays [B, S, 6]); [6] unchanged."""
+    return a[:, None, :] if a.ndim == 2 else a
+
+
+def rest_length_bounds(path_length_max, path_length_min, limits: SizingLimits, tendon: str = "per_subject",
+                       path_length_standing=None) -> RestLengthBounds:
+    """The lower and upper bounds on l0 for designs × subjects (see module docstring).
+
+    Parameters
+    ----------
+    path_length_max, path_length_min : ndarray [B, S, 6] m
+    limits : SizingLimits
+    tendon : {"standing", "per_subject", "shared"}
+    path_length_standing : ndarray [B, S, 6] m, needed for ``tendon="standing"``
+
+    Returns
+    -------
+    RestLengthBounds with arrays [B, 6] m
+    """
+    Lmax = np.asarray(path_length_max, dtype=np.float64)
+    Lmin = np.asarray(path_length_min, dtype=np.float64)
+    standing = None
+    rng = None
+    if tendon == "standing":
+        L0 = np.asarray(path_length_standing, dtype=np.float64)
+        k, s = limits.max_contraction, limits.max_stretch
+        A = (Lmax - L0).max(axis=1)                                 # largest elongation from standing [B, 6]
+        C = (L0 - Lmin).max(axis=1)                                 # largest shortening from standing
+        P = (L0 - _per_design(limits.tendon_max)).max(axis=1)       # l0 + e ≥ P (tendon ≤ t_max)
+        Q = (L0 - _per_design(limits.tendon_min)).min(axis=1)       # l0 + e ≤ Q (tendon ≥ t_min)
+        stroke, by_tendon_max, by_tendon_min = (A + C) / (k + s), (P + A) / (1.0 + s), (Q - C) / (1.0 - k)
+        rng = P - Q
+        standing = {"A": A, "C": C, "P": P, "Q": Q}
+    else:
+        Lmax_g, Lmin_g = _grouped(Lmax, Lmin, tendon)
+        k, s = _per_design(limits.max_contraction), _per_design(limits.max_stretch)
+        t_min, t_max = _per_design(limits.tendon_min), _per_design(limits.tendon_max)
+        stroke = ((Lmax_g - Lmin_g) / (k + s)).max(axis=1)                  # [B, 6]
+        by_tendon_max = ((Lmax_g - t_max) / (1.0 + s)).max(axis=1)
+        by_tendon_min = ((Lmin_g - t_min) / (1.0 - k)).min(axis=1)
+    return RestLengthBounds(
+        lower={"stroke": stroke, "rest_length_min": np.broadcast_to(limits.rest_length_min, stroke.shape),
+               "tendon_max": by_tendon_max},
+        upper={"rest_length_max": np.broadcast_to(limits.rest_length_max, stroke.shape), "tendon_min": by_tendon_min},
+        tendon_range=rng, standing=standing)
+
+
 def size_closed_form(path_length_max, path_length_min, limits: SizingLimits,
                      tendon: str = "per_subject", path_length_standing=None) -> Sizing:
     """Closed-form sizing for designs × subjects (see module docstring).
@@ -142,38 +233,28 @@ def size_closed_form(path_length_max, path_length_min, limits: SizingLimits,
     Lmin = np.asarray(path_length_min, dtype=np.float64)
     if tendon == "standing":
         return _size_standing(Lmax, Lmin, np.asarray(path_length_standing, dtype=np.float64), limits)
-    if tendon == "shared":
-        Lmax_g, Lmin_g = Lmax.max(axis=1, keepdims=True), Lmin.min(axis=1, keepdims=True)
-    elif tendon == "per_subject":
-        Lmax_g, Lmin_g = Lmax, Lmin
-    else:
-        raise ValueError(f"tendon must be one of {TENDON_MODES}, got {tendon!r}")
-    bs = lambda a: a[:, None, :] if a.ndim == 2 else a  # noqa: E731  [B, 6] → [B, 1, 6]
-    k, s = bs(limits.max_contraction), bs(limits.max_stretch)
-    t_min, t_max = bs(limits.tendon_min), bs(limits.tendon_max)
-    stroke = ((Lmax_g - Lmin_g) / (k + s)).max(axis=1)                       # [B, 6]
-    by_tendon_max = ((Lmax_g - t_max) / (1.0 + s)).max(axis=1)
-    lower_parts = np.stack([stroke, np.broadcast_to(limits.rest_length_min, stroke.shape), by_tendon_max])
+    Lmax_g, _ = _grouped(Lmax, Lmin, tendon)
+    b = rest_length_bounds(Lmax, Lmin, limits, tendon)
+    lower_parts = np.stack(list(b.lower.values()))
     lower = lower_parts.max(axis=0)
-    binding = np.array(["stroke", "rest_length_min", "tendon_max"])[lower_parts.argmax(axis=0)]
-    upper = np.minimum(limits.rest_length_max, ((Lmin_g - t_min) / (1.0 - k)).min(axis=1))
+    binding = np.array(list(b.lower))[lower_parts.argmax(axis=0)]
+    upper = np.minimum(b.upper["rest_length_max"], b.upper["tendon_min"])
+    s, t_min = _per_design(limits.max_stretch), _per_design(limits.tendon_min)
     tendon_len = np.maximum(t_min, Lmax_g - (1.0 + s) * lower[:, None, :])
     tendon_len = np.broadcast_to(tendon_len, Lmax.shape).copy()
     return Sizing(rest_length=lower, tendon_length=tendon_len, violation=lower - upper, binding=binding)
 
 
 def _size_standing(Lmax, Lmin, L0, limits: SizingLimits) -> Sizing:
-    bs = lambda a: a[:, None, :] if a.ndim == 2 else a  # noqa: E731
-    k, s = limits.max_contraction, limits.max_stretch
-    A = (Lmax - L0).max(axis=1)                     # largest elongation from standing [B, 6]
-    C = (L0 - Lmin).max(axis=1)                     # largest shortening from standing
-    P = (L0 - bs(limits.tendon_max)).max(axis=1)    # l0 + e ≥ P (tendon ≤ t_max)
-    Q = (L0 - bs(limits.tendon_min)).min(axis=1)    # l0 + e ≤ Q (tendon ≥ t_min)
-    parts = np.stack([(A + C) / (k + s), np.broadcast_to(limits.rest_length_min, A.shape), (P + A) / (1.0 + s)])
+    b = rest_length_bounds(Lmax, Lmin, limits, "standing", L0)
+    s = limits.max_stretch
+    assert b.standing is not None and b.tendon_range is not None  # set for tendon="standing"
+    A, Q = b.standing["A"], b.standing["Q"]
+    parts = np.stack(list(b.lower.values()))
     lower = parts.max(axis=0)
-    binding = np.array(["stroke", "rest_length_min", "tendon_max"])[parts.argmax(axis=0)]
-    upper = np.minimum(limits.rest_length_max, (Q - C) / (1.0 - k))
-    violation = np.maximum(lower - upper, P - Q)
+    binding = np.array(list(b.lower))[parts.argmax(axis=0)]
+    upper = np.minimum(b.upper["rest_length_max"], b.upper["tendon_min"])
+    violation = np.maximum(lower - upper, b.tendon_range)
     e = np.minimum(s * lower - A, Q - lower)        # the longest admissible muscle: most force
     return Sizing(rest_length=lower, tendon_length=L0 - (lower + e)[:, None, :], violation=violation,
                   binding=binding, standing_length_change=e / lower)
@@ -206,13 +287,14 @@ def size_cvxpy(path_length_max, path_length_min, limits: SizingLimits, tendon: s
             l0 = cp.Variable()
             if tendon == "per_subject":
                 lt = cp.Variable(S)
-                cons = []
+                cons: list[cp.Constraint] = []
             elif tendon == "shared":
                 lt1 = cp.Variable()
                 lt = lt1 * np.ones(S)
                 cons = []
             elif tendon == "standing":     # l*_s = L0_s − l0 − e, e = ε0·l0
                 e = cp.Variable()
+                assert L0 is not None, "tendon='standing' needs path_length_standing"
                 lt = L0[b, :, m] - l0 - e
                 cons = []
             else:
@@ -232,6 +314,7 @@ def size_cvxpy(path_length_max, path_length_min, limits: SizingLimits, tendon: s
                 rest[b, m] = l0.value
                 tend[b, :, m] = lt.value if hasattr(lt, "value") else lt
                 if eps0 is not None:
+                    assert e.value is not None  # set by an optimal solve
                     eps0[b, m] = e.value / l0.value
             else:
                 viol[b, m] = np.inf

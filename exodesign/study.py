@@ -183,6 +183,10 @@ class Variable(_Strict):
         return v
 
 
+def _sizes_default() -> dict[str, list[Literal["10mm", "20mm", "40mm"]]]:
+    return {"all": ["20mm"]}
+
+
 class DesignSpace(_Strict):
     base: str = Field(default="paper", description="preset name or a design YAML path (relative to the study)")
     variables: list[Variable] = Field(min_length=1)
@@ -203,7 +207,7 @@ class DesignSpace(_Strict):
     rest_length_m: tuple[float, float] = (0.05, 0.60)
     tendon_length_m: tuple[float, float] = (0.0, 0.40)
     sizes: dict[str, list[Literal["10mm", "20mm", "40mm"]]] = Field(
-        default_factory=lambda: {"all": ["20mm"]},
+        default_factory=_sizes_default,
         description="catalogue sizes each muscle may take ('all' or muscle names); more than one is searched")
 
     @field_validator("rest_length_m", "tendon_length_m")
@@ -405,13 +409,17 @@ class Optimizer(_Strict):
         return self
 
 
+def _gaits_default() -> dict[Literal["walking", "running"], GaitSpec]:
+    return {"walking": GaitSpec(), "running": GaitSpec()}
+
+
 class Study(_Strict):
     format: Literal["exodesign-study/1"] = "exodesign-study/1"
     name: str = Field(pattern=r"^[A-Za-z0-9_.-]{1,64}$")
     description: str = ""
     population: PopulationSpec = PopulationSpec()
     gaits: dict[Literal["walking", "running"], GaitSpec] = Field(
-        default_factory=lambda: {"walking": GaitSpec(), "running": GaitSpec()}, min_length=1)
+        default_factory=_gaits_default, min_length=1)
     design_space: DesignSpace
     limits: Limits = Limits()
     margins: Margins = Margins()

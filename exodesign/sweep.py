@@ -4,8 +4,8 @@ For each body height H of the sweep the study is optimised on its population **a
 (``mode="rescale"``, the default: every subject given height H — joint angles, cycle durations
 and body mass kept, segment lengths and attachments follow H; it isolates the effect of size) or
 on the subjects whose own height falls in H's bin (``mode="binned"``; heights whose bin lacks a
-gait are skipped). Each height gets a normal run folder ``DIR/h150/`` (:func:`run_study` +
-:func:`write_run_folder`, figures off unless ``height_figures``), reused when it already holds
+gait are skipped). Each height gets a normal run folder ``DIR/h150/``
+(:func:`exodesign.runs.optimize_into`, figures off unless ``height_figures``), reused when it already holds
 the same height's completed run and resumed when it holds fewer trials than the budget.
 
 Then, in ``DIR``: ``sweep.csv`` (one row per height: Pareto-set sizes, hypervolume and the
@@ -28,10 +28,11 @@ import numpy as np
 import pandas as pd
 
 from .errors import InputError
+from .gait.population import MASS_RULES
 from .geometry import MUSCLE_NAMES
-from .report.optimize_report import HEIGHT_MARKER
+from .optimize.run_folder import HEIGHT_MARKER, RunFolder
 from .paths import require_folder_path
-from .sizes import MASS_RULES, MODES, bin_edges, group_complete, height_groups
+from .sizes import MODES, bin_edges, group_complete, height_groups
 
 SWEEP_FORMAT = "exodesign-sweep/1"
 HEIGHT_FORMAT = "exodesign-sweep-height/1"
@@ -153,7 +154,7 @@ def _height_study(study, label):
 
 
 def _marker(study, study_dir, h, mode, mass, bin_m) -> dict:
-    from .report.optimize_report import resolved_study_dict
+    from .optimize.run_folder import resolved_study_dict
 
     d = resolved_study_dict(study, study_dir)
     for k in ("trials", "time_budget_s", "seed"):
@@ -168,25 +169,19 @@ def _json_equal(a, b) -> bool:
     return json.loads(json.dumps(a, default=str)) == json.loads(json.dumps(b, default=str))
 
 
-def _read_json(path: Path) -> dict:
-    try:
-        return json.loads(Path(path).read_text())
-    except (FileNotFoundError, json.JSONDecodeError, UnicodeDecodeError):
-        return {}
-
-
 def _plan(run_dir: Path, marker: dict, budget: int | None) -> str:
     """fresh | resume | reuse for a height's run folder (InputError if it holds another run)."""
-    run = _read_json(run_dir / "run.json")
+    folder = RunFolder(run_dir)
+    run = folder.run_record(tolerant=True)
     if not run:
         if (run_dir / "study.journal").exists() and (run_dir / "study.journal").stat().st_size > 0:
             return "resume"
         return "fresh"
-    old = _read_json(run_dir / MARKER)
+    old = folder.height_marker(tolerant=True)
     if not old or not _json_equal(old, marker):
         raise InputError(str(run_dir), "--out", f"holds a run of another study, height or population mode "
                          f"({MARKER} differs); choose another --out folder")
-    meta = _read_json(run_dir / "metadata.json")
+    meta = folder.metadata(tolerant=True)
     done = int(run.get("trials_done") or 0)
     if (run.get("status") == "completed" and (budget is None or done >= budget) and meta
             and int(meta.get("n_trials", -1)) == done and (run_dir / "pareto_both.csv").exists()):
@@ -197,25 +192,15 @@ def _plan(run_dir: Path, marker: dict, budget: int | None) -> str:
 def _optimize_height(study_h, problem_h, run_dir: Path, marker: dict, plan: str, *, trials, seed, make_figures,
                      command, extra) -> float:
     """Run (or resume) one height's study and write its run folder; returns the wall time [s]."""
-    from .optimize.runner import run_study
-    from .report.optimize_report import _write_json, write_resolved_study, write_run_folder
+    from .files import write_json
+    from .runs import optimize_into
 
     t0 = time.perf_counter()
     run_dir.mkdir(parents=True, exist_ok=True)
-    _write_json(run_dir / MARKER, marker)
-    if not (run_dir / "study.resolved.yaml").exists():
-        write_resolved_study(run_dir, study_h, None)
-    seed_used = study_h.optimizer.seed if seed is None else seed
-    if study_h.optimizer.deterministic:      # the deterministic mode's generation-synchronous loop, one process
-        from .optimize.workers import run_workers
-
-        res = run_workers(study_h, problem_h, run_dir, workers=1, resume=(plan == "resume"), seed=seed_used,
-                          trials=trials, progress=False)
-    else:
-        res = run_study(study_h, problem_h, run_dir, resume=(plan == "resume"), seed=seed_used, trials=trials,
-                        progress=False)
-    write_run_folder(run_dir, study_h, None, problem_h, res.study, seed=seed_used, storage_url=res.storage_url,
-                     command=command, status="completed", make_figures=make_figures, extra_metadata=extra)
+    write_json(run_dir / MARKER, marker)
+    optimize_into(study_h, problem_h, run_dir, resume=(plan == "resume"), seed=seed, trials=trials,
+                  workers=1 if study_h.optimizer.deterministic else None,   # the deterministic loop, one process
+                  progress=False, command=command, make_figures=make_figures, extra_metadata=extra)
     return time.perf_counter() - t0
 
 
@@ -224,7 +209,8 @@ def _worker_init(threads: int) -> None:  # pragma: no cover - runs in worker pro
     try:
         import numba
 
-        numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
+        # numba.config sets its options with globals() at import, invisible to the checker
+        numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))  # type: ignore[attr-defined]
     except Exception:
         pass
 
@@ -268,14 +254,15 @@ def _summarize(run: HeightRun, problem_h) -> None:
     """Fill a HeightRun from its run folder: Pareto sets, hypervolume, the recommended design."""
     from .optimize import pareto as P
 
-    meta = _read_json(run.run_dir / "metadata.json")
+    folder = RunFolder(run.run_dir)
+    meta = folder.metadata(tolerant=True)
     run.n_trials = int(meta.get("n_trials", 0))
     run.n_feasible = int(meta.get("n_feasible", 0))
     run.hypervolume = dict(meta.get("hypervolume") or {})
     run.pareto_sizes = {k: v.get("n", 0) for k, v in (meta.get("pareto_sets") or {}).items()}
     run.recommended = meta.get("recommended")
     if run.wall_s == 0.0:
-        walls = [s.get("wall_s") for s in _read_json(run.run_dir / "run.json").get("sessions", []) if s.get("wall_s")]
+        walls = [s.get("wall_s") for s in folder.run_record(tolerant=True).get("sessions", []) if s.get("wall_s")]
         run.wall_s = float(sum(walls)) if walls else 0.0
     path = run.run_dir / "pareto_both.csv"
     both = pd.read_csv(path) if path.exists() and path.stat().st_size > 1 else pd.DataFrame()
@@ -536,13 +523,13 @@ def run_sweep(study_path, heights, out=None, *, trials: int | None = None, desig
             run.row = {"height_cm": 100 * run.height_m, "height_m": run.height_m, "status": run.status,
                        "run_dir": "", **{f"n_subjects.{g}": n for g, n in run.n_subjects.items()}, "note": run.note}
     table = pd.DataFrame([r.row for r in runs])
-    pareto = []
+    pareto_parts = []
     for r in runs:
         if r.pareto is not None and len(r.pareto):
             p = r.pareto.copy()
             p.insert(0, "height_cm", 100 * r.height_m)
-            pareto.append(p)
-    pareto = pd.concat(pareto, ignore_index=True) if pareto else pd.DataFrame(columns=["height_cm"])
+            pareto_parts.append(p)
+    pareto = pd.concat(pareto_parts, ignore_index=True) if pareto_parts else pd.DataFrame(columns=["height_cm"])
 
     result = SweepResult(study=study, study_path=Path(study_path), out=out, heights_m=grid, mode=mode, mass=mass,
                          runs=runs, table=table, pareto=pareto, problem=problem, command=command)

@@ -26,8 +26,8 @@ Tendon assumptions (``tendon=``):
   gives). A displacement that changes the path by the same amount at every pose is absorbed.
 * ``"keep"`` — each wearer keeps the tendon computed for the nominal geometry (the cuff slipped
   after the tendon was set).
-* A ``fixed``-tendon design keeps its nominal tendon lengths (``Design.tendon_lengths()``) in both
-  cases: the one tendon is a part cut once. (For a fixed design whose ``tendon_length`` is None,
+* A ``fixed``-tendon design keeps its nominal tendon lengths
+  (``kinematics.design_tendon_lengths(design)``) in both cases: the one tendon is a part cut once. (For a fixed design whose ``tendon_length`` is None,
   ``peaks`` of a displaced Design would recompute it from the displaced reference-height
   standing pose; this module does not.)
 
@@ -52,13 +52,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from typing import Any, cast
 
 import numpy as np
 import pandas as pd
 
 from .evaluation import muscle_limits
-from .geometry import MUSCLE_NAMES, Design, DesignBatch
-from .kinematics import peaks, prepare_gait
+from .geometry import MUSCLE_NAMES, Design
+from .kinematics import DesignBatch, peaks, prepare_gait
 from .sizing import LIMIT_TOLERANCE
 
 #: Step of the central difference for the margin derivatives [m].
@@ -105,7 +106,8 @@ def _moved(design: Design, c: _Coordinate, value: float) -> Design:
     """``design`` with coordinate ``c`` set to ``value`` [m] (that muscle's point only)."""
     m = design.muscles[c.muscle]
     pts = list(m.points)
-    pts[c.point] = replace(pts[c.point], **{c.coordinate: value})
+    upd: dict[str, Any] = {c.coordinate: value}
+    pts[c.point] = replace(pts[c.point], **upd)
     m2 = replace(m, origin=pts[0], via=tuple(pts[1:-1]), insertion=pts[-1])
     return replace(design, muscles=design.muscles[:c.muscle] + (m2,) + design.muscles[c.muscle + 1:])
 
@@ -122,7 +124,8 @@ def _directions(design: Design, coords) -> tuple[DesignBatch, dict]:
         if np.abs(d - r).max(initial=0.0) > 1e-6:  # pragma: no cover - the arrays are ±coordinate
             raise AssertionError("DesignBatch arrays are not linear in the attachment coordinates")
         dirs[name] = r
-    nominal = DesignBatch(*(getattr(batch, f)[:1] for f in _ARRAYS),
+    ps, pf, ds, df = (getattr(batch, f)[:1] for f in _ARRAYS)
+    nominal = DesignBatch(ps, pf, ds, df,
                           pelvic_tilt=batch.pelvic_tilt[:1], reference_height=batch.reference_height[:1],
                           rest_length=batch.rest_length[:1], tendon_length=batch.tendon_length[:1],
                           standing_length_change=(None if batch.standing_length_change is None
@@ -134,11 +137,12 @@ def _displaced(nominal: DesignBatch, dirs: dict, rows: np.ndarray, t: np.ndarray
     """Batch [B = len(rows)]: coordinate ``rows[b]`` displaced by ``t[b]`` [m]."""
     B = len(rows)
     tt = np.asarray(t, float)[:, None, None, None]
-    arrays = [np.ascontiguousarray(getattr(nominal, f)[0][None] + tt * dirs[f][rows]) for f in _ARRAYS]
-    rep = lambda a: None if a is None else np.ascontiguousarray(np.repeat(a, B, axis=0))  # noqa: E731
-    return DesignBatch(*arrays, pelvic_tilt=rep(nominal.pelvic_tilt), reference_height=rep(nominal.reference_height),
+    ps, pf, ds, df = [np.ascontiguousarray(getattr(nominal, f)[0][None] + tt * dirs[f][rows]) for f in _ARRAYS]
+    rep = lambda a: np.ascontiguousarray(np.repeat(a, B, axis=0))  # noqa: E731
+    slc = nominal.standing_length_change
+    return DesignBatch(ps, pf, ds, df, pelvic_tilt=rep(nominal.pelvic_tilt), reference_height=rep(nominal.reference_height),
                        rest_length=rep(nominal.rest_length), tendon_length=rep(nominal.tendon_length),
-                       standing_length_change=rep(nominal.standing_length_change))
+                       standing_length_change=None if slc is None else rep(slc))
 
 
 @dataclass(frozen=True)
@@ -330,7 +334,7 @@ def tolerance_markdown(table: pd.DataFrame, digits: int = 1) -> str:
     lines = [head, "|" + "---|" * 11]
     for r in t.itertuples(index=False):
         lines.append(
-            f"| {r.muscle} | {r.point} | {r.segment} | {r.coordinate} | {r.nominal_m * 1e3:.{digits}f} "
+            f"| {r.muscle} | {r.point} | {r.segment} | {r.coordinate} | {cast(float, r.nominal_m) * 1e3:.{digits}f} "
             f"| {mm(r.tolerance_minus_m)} | {mm(r.tolerance_plus_m)} | {text(r.limit_minus)} | {text(r.limit_plus)} "
             f"| {pct(r.d_contraction_margin_per_mm)} | {pct(r.d_stretch_margin_per_mm)} |")
     return "\n".join(lines) + "\n"

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from exodesign.geometry import Attachment, Design, Muscle, MUSCLE_NAMES, muscle_segments
+from exodesign.kinematics import standing_path_lengths
 from exodesign.presets import paper_design
 
 
@@ -36,7 +37,7 @@ def random_design(rng, vias=True, tendon="standing") -> Design:
     d = Design(tuple(muscles), pelvic_tilt=float(np.radians(rng.uniform(0, 20))),
                reference_height=float(rng.uniform(1.6, 1.8)), tendon=tendon, name="random")
     # rest lengths a random share of the standing path, so tendons are non-negative
-    L0 = d.standing_path_lengths(d.reference_height)
+    L0 = standing_path_lengths(d, d.reference_height)
     return replace(d, muscles=tuple(replace(m, rest_length=float(rng.uniform(0.6, 0.95) * L))
                                     for m, L in zip(d.muscles, L0)))
 

@@ -13,6 +13,7 @@ import numpy as np
 
 from ..anthropometry import HEIGHT_RATIOS, MASS_RATIOS, segment_lengths
 from ..geometry import MUSCLE_NAMES, Design
+from ..kinematics import design_tendon_lengths
 
 #: Body (segment) names used in both engines, by the model's segment name.
 BODY_NAMES = {"pelvis": "pelvis", "thigh": "femur", "shank": "tibia", "foot": "foot"}
@@ -43,7 +44,7 @@ class LegGeometry:
     pelvic_tilt : float [rad]
     paths : tuple of 6 tuples of PathPoint, in path order (origin, via…, insertion)
     tendon_length : ndarray [6] m
-        l* this wearer gets (``Design.tendon_lengths(height)``).
+        l* this wearer gets (``kinematics.design_tendon_lengths(design, height)``).
     rest_length, diameter : ndarray [6] m
     sizes : tuple of 6 (str or None)
     """
@@ -89,7 +90,7 @@ def leg_geometry(design: Design, height: float) -> LegGeometry:
         foot_length=float(seg.foot_length),
         pelvic_tilt=float(design.pelvic_tilt),
         paths=tuple(paths),
-        tendon_length=np.asarray(design.tendon_lengths(height), float).reshape(6),
+        tendon_length=np.asarray(design_tendon_lengths(design, height), float).reshape(6),
         rest_length=design.rest_lengths,
         diameter=design.diameters,
         sizes=tuple(m.size for m in design.muscles),

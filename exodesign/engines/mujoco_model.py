@@ -336,7 +336,8 @@ def mjcf_build(design: Design, height: float, *, timestep: float = 0.001, timeco
             + "; forcerange 0…F_cap (pulls only; F_cap = p_max × g at the longest muscle length of the fitted and "
               "working ranges)")
     notes.append(range_note)
-    fields = [("exo_joint_range_rad", jrange.reshape(-1)), ("exo_joint_range_margin_rad", [margin])]
+    fields: list[tuple[str, np.ndarray | list[float]]] = [("exo_joint_range_rad", jrange.reshape(-1)),
+                                                          ("exo_joint_range_margin_rad", [margin])]
     if fits is not None:
         fields += [("exo_gain_fit_max_rel_error", [f.max_rel_error for f in fits]),
                    ("exo_gain_fit_contraction_min", [f.contraction_range[0] for f in fits]),
@@ -386,6 +387,7 @@ def mjcf_build(design: Design, height: float, *, timestep: float = 0.001, timeco
             lines.append(f'{pad * 2}<cylinder name="{n}" tendon="{n}" gear="-1" '
                          f'area="{_f(area)}" timeconst="{_f(timeconst)}" ctrlrange="0 {_f(p_max[i])}"/>')
         else:
+            assert force_cap is not None        # computed above whenever fits are given
             dyn = f'dyntype="filter" dynprm="{_f(timeconst)}"' if timeconst is not None else 'dyntype="none"'
             g0, g1 = fits[i].gain
             lines.append(f'{pad * 2}<general name="{n}" tendon="{n}" gear="-1" {dyn} gaintype="affine" '
@@ -476,11 +478,12 @@ def mujoco_path_lengths(model, data, qpos, *, jacobian: bool = False):
             com(model, data)
         ten(model, data)
         raw_L[n] = len_view
-        if jacobian:
+        if raw_J is not None:               # jacobian
             raw_J[n] = jac_view
     L = raw_L[:, tids]
     if not jacobian:
         return L
+    assert raw_J is not None
     jmap = _tendon_jacobian_map(model)
     dense = np.zeros((N, model.ntendon, model.nv))
     if len(jmap) == 2:

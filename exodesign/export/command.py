@@ -9,10 +9,10 @@ then moved), so an export appears whole or not at all.
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 
 from ..errors import InputError
+from ..files import StagedFiles
 from ..paths import require_file_path
 from .formats import (KNEE_CONVENTIONS, build_export_osim, design_yaml_text, export_height, export_mjcf,
                       gait_angles, mot_table, muscle_table, pressure_limits, provenance)
@@ -72,39 +72,6 @@ def _check_options(fmt: str, out: Path, source: str, height, gait, knee) -> tupl
     return (None if gait in (None, "both") else str(gait)), (str(knee) if knee is not None else "flexion")
 
 
-# ---- atomic staging --------------------------------------------------------------------------------
-class _Staged:
-    """Temporary files next to their targets; :meth:`commit` moves them all into place."""
-
-    def __init__(self):
-        self.items: list[tuple[Path, Path]] = []
-
-    def add(self, final: Path, write) -> Path:
-        final.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{final.name}.", suffix=".tmp", dir=final.parent)
-        os.close(fd)
-        tmp = Path(tmp)
-        self.items.append((tmp, final))
-        write(tmp)
-        os.chmod(tmp, 0o644)
-        return tmp
-
-    def commit(self) -> list[Path]:
-        for tmp, final in self.items:
-            os.replace(tmp, final)
-        done = [final for _, final in self.items]
-        self.items = []
-        return done
-
-    def discard(self) -> None:
-        for tmp, _ in self.items:
-            try:
-                tmp.unlink()
-            except FileNotFoundError:
-                pass
-        self.items = []
-
-
 def _write_text(text: str):
     def write(path: Path):
         with open(path, "w", encoding="utf-8") as f:
@@ -144,8 +111,8 @@ def export(run_dir, design_id, fmt, out, height=None, *, gait=None, knee=None) -
     run_dir : path
         Run folder of ``exodesign optimize``, or a design YAML file (then ``design_id`` is None).
     design_id : str, int or None
-        Trial number, design-file stem in ``designs/``, or ``"recommended"`` (knee point of the
-        ``both`` set in ``pareto_both.csv``). See :mod:`exodesign.export.source`.
+        Trial number, design-file stem in ``designs/``, or ``"recommended"`` (the design the run's
+        ``metadata.json`` recommends). See :mod:`exodesign.export.source`.
     fmt : {"yaml", "osim", "mjcf", "mot"} or None
         None: from the suffix of ``out`` (.yaml/.yml, .osim, .mjcf/.xml, .mot).
     out : path
@@ -153,7 +120,8 @@ def export(run_dir, design_id, fmt, out, height=None, *, gait=None, knee=None) -
         ``<stem>_<gait><suffix>`` (``walk.mot`` → ``walk_walking.mot``, ``walk_running.mot``).
     height : float or None
         Wearer's body height [m] (osim, mjcf; default the design's reference height). Sets
-        segment lengths, attachments and the tendon lengths l* = ``Design.tendon_lengths(height)``.
+        segment lengths, attachments and the tendon lengths l* =
+        ``kinematics.design_tendon_lengths(design, height)``.
     gait : {"walking", "running", "both"} or None
         mot only: which mean cycle (default every gait of the run's population).
     knee : {"flexion", "gait2392"} or None
@@ -176,7 +144,7 @@ def export(run_dir, design_id, fmt, out, height=None, *, gait=None, knee=None) -
     source = str(src.path)
     gait, knee = _check_options(fmt, out, source, height, gait, knee)
     design = src.design
-    staged = _Staged()
+    staged = StagedFiles()
     try:
         if fmt == "yaml":
             staged.add(out, _write_text(design_yaml_text(design)))
@@ -234,7 +202,7 @@ def export(run_dir, design_id, fmt, out, height=None, *, gait=None, knee=None) -
         staged.discard()
 
 
-def _export_mot(src, out: Path, gait, knee: str, staged: _Staged) -> list[Path]:
+def _export_mot(src, out: Path, gait, knee: str, staged: StagedFiles) -> list[Path]:
     from ..gait.opensim_io import write_opensim_table
 
     gaitsets, what = source_gaitsets(src)

@@ -22,6 +22,7 @@ import numpy as np
 from ..actuators import CATALOGUE, get_size
 from ..errors import InputError
 from ..geometry import MUSCLE_NAMES, Design
+from ..kinematics import design_tendon_lengths, standing_path_lengths
 
 #: Body heights an export accepts [m] (the design-file range of ``reference_height_m``).
 HEIGHT_RANGE_M = (0.5, 2.5)
@@ -62,8 +63,8 @@ def export_height(design: Design, height, source: str) -> float:
         hint = " (metres, not centimetres)" if math.isfinite(h) and 50 < h < 250 else ""
         raise InputError(source, "--height", f"must be a body height in metres between {lo:g} and {hi:g}, "
                                              f"got {height!r}{hint}")
-    lt = np.asarray(design.tendon_lengths(h), float).reshape(6)
-    L0 = np.asarray(design.standing_path_lengths(h), float).reshape(6)
+    lt = np.asarray(design_tendon_lengths(design, h), float).reshape(6)
+    L0 = np.asarray(standing_path_lengths(design, h), float).reshape(6)
     for i, name in enumerate(MUSCLE_NAMES):
         if lt[i] < 0:
             raise InputError(source, "--height", f"at {h:g} m the {name} tendon would be {lt[i]:.4g} m (< 0): "
@@ -102,7 +103,7 @@ def provenance(design: Design, height: float, label: str, rows: list[dict]) -> s
     lt = ", ".join(f"{r['name']} {_fmt(r['tendon_length'])}" for r in rows)
     return (f"exodesign export of design {design.name!r} ({label}) for a wearer of body height "
             f"{_fmt(height)} m (reference height {_fmt(design.reference_height)} m, tendons {design.tendon!r}); "
-            f"tendon lengths l* = Design.tendon_lengths(height) [m]: {lt}")
+            f"tendon lengths l* = exodesign.kinematics.design_tendon_lengths(design, height) [m]: {lt}")
 
 
 # ---- yaml -----------------------------------------------------------------------------------------

@@ -3,7 +3,8 @@
 ``RUN_DIR`` is either
 
 * a run folder written by ``exodesign optimize`` (``designs/<set>_<trial>.yaml``,
-  ``pareto_both.csv`` with a ``knee`` column, ``study.resolved.yaml``), with ``--design ID``:
+  ``metadata.json``, ``study.resolved.yaml``; read through
+  :class:`~exodesign.optimize.run_folder.RunFolder`), with ``--design ID``:
 
   - a trial number (``254``): the design file of that trial in ``designs/``, taken from the
     first set that holds it in the order ``both``, ``walking``, ``running``,
@@ -12,8 +13,7 @@
   - a design-file stem in ``designs/`` (``walking_54``; ``walking_54.yaml`` also accepted);
   - ``recommended``: ``designs/recommended.yaml``, the one design the run's report tells you to
     build (``metadata.json`` ``recommended``; the size chart's size for the reference height);
-    in run folders without it, the knee point of the ``both`` Pareto set (the row of
-    ``pareto_both.csv`` whose ``knee`` is true);
+    an error when nothing is feasible (then give a trial number);
 
 * or a design YAML file (``exodesign preset --out paper.yaml``, a run's ``designs/*.yaml``, a
   hand-written file), with no ``--design``.
@@ -22,19 +22,17 @@ Every error is an :class:`~exodesign.errors.InputError` naming the file and the 
 """
 from __future__ import annotations
 
-import csv
 import re
 from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import InputError
 from ..geometry import Design
+from ..optimize.run_folder import RunFolder
 
 #: Order in which the sets of a run are searched for a trial number.
 SET_ORDER = ("both", "walking", "running", "least_infeasible")
 RECOMMENDED = "recommended"
-STUDY_FILE = "study.resolved.yaml"
-PARETO_BOTH = "pareto_both.csv"
 
 
 @dataclass(frozen=True)
@@ -91,37 +89,6 @@ def _available(files: dict[str, Path]) -> str:
     return f"trials in designs/: {shown}; or a stem such as {next(iter(files))!r}, or {RECOMMENDED!r}"
 
 
-def _is_true(cell: str) -> bool:
-    return str(cell).strip().lower() in ("true", "1", "yes")
-
-
-def recommended_trial(run_dir: Path) -> tuple[int, str | None]:
-    """(trial number, design_file cell) of the knee point in ``pareto_both.csv``."""
-    path = run_dir / PARETO_BOTH
-    try:
-        with open(path, newline="", encoding="utf-8") as f:
-            reader = csv.DictReader(f)
-            fields = reader.fieldnames or []
-            rows = list(reader)
-    except FileNotFoundError:
-        raise InputError(str(path), "--design", f"{RECOMMENDED!r} needs the run's {PARETO_BOTH}: file not found") \
-            from None
-    except (OSError, UnicodeDecodeError, csv.Error) as e:
-        raise InputError(str(path), None, f"cannot read ({e})") from None
-    for col in ("number", "knee"):
-        if col not in fields:
-            raise InputError(str(path), col, "missing column")
-    knees = [r for r in rows if _is_true(r["knee"])]
-    if not knees:
-        raise InputError(str(path), "knee", f"no knee point (no feasible design in the 'both' set): --design "
-                                            f"{RECOMMENDED} has nothing to export; give a trial number")
-    try:
-        n = int(float(knees[0]["number"]))
-    except ValueError:
-        raise InputError(str(path), "number", f"not a trial number: {knees[0]['number']!r}") from None
-    return n, (knees[0].get("design_file") or None)
-
-
 def resolve_design(run_dir, design_id=None) -> DesignSource:
     """The design of ``run_dir`` (a run folder or a design YAML) chosen by ``design_id``.
 
@@ -153,22 +120,14 @@ def resolve_design(run_dir, design_id=None) -> DesignSource:
     if not did:
         raise InputError(str(run_dir), "--design", f"required with a run folder ({_available(files)})")
 
-    if did.lower() == RECOMMENDED and RECOMMENDED in files:
-        # the one recommended design of the run (report, metadata.json, size chart and this agree)
-        path = files[RECOMMENDED]
+    if did.lower() == RECOMMENDED:
+        # the one recommended design of the run, as its metadata.json records it (report and size chart agree)
+        rec = RunFolder(run_dir).recommended()
+        path = run_dir / str(rec.get("design_file") or "designs/recommended.yaml")
+        if not path.is_file():
+            raise InputError(str(path), "--design", "the recommended design's file is missing; write the run's "
+                                                    f"results again with `exodesign report {run_dir}`")
         label = f"run {run_dir}, recommended design"
-    elif did.lower() == RECOMMENDED:
-        n, cell = recommended_trial(run_dir)
-        path = None
-        if cell:
-            p = (run_dir / cell).resolve()
-            if p.parent == (run_dir / "designs").resolve() and p.stem in files:
-                path = files[p.stem]
-        path = path or files.get(f"both_{n}")
-        if path is None:
-            raise InputError(str(run_dir / PARETO_BOTH), "design_file",
-                             f"the knee point, trial {n}, has no design file in designs/")
-        label = f"run {run_dir}, recommended design (knee point of the 'both' set): trial {n}"
     elif re.fullmatch(r"\d+", did):
         n = int(did)
         path = next((files[f"{s}_{n}"] for s in SET_ORDER if f"{s}_{n}" in files), None)
@@ -195,7 +154,7 @@ def load_run_study(source: DesignSource, *, required: bool, why: str = ""):
         return None
     from ..study import load_study
 
-    path = source.run_dir / STUDY_FILE
+    path = RunFolder(source.run_dir).resolved_study_file
     if not path.exists():
         if required:
             raise InputError(str(path), None, f"file not found{': ' + why if why else ''}")
@@ -216,7 +175,7 @@ def source_gaitsets(source: DesignSource, study=None) -> tuple[dict, str]:
 
         if study is None:
             study = load_run_study(source, required=True, why="the .mot cycles are the run's population")
-        gaitsets = select_gaits(study, source=str(source.run_dir / STUDY_FILE))
+        gaitsets = select_gaits(study, source=str(RunFolder(source.run_dir).resolved_study_file))
         spec = study.population
         what = f"population {spec.name!r} of study {study.name!r}"
         if spec.resample is not None:
@@ -228,5 +187,5 @@ def source_gaitsets(source: DesignSource, study=None) -> tuple[dict, str]:
     return {g: pop.gait(g) for g in pop.gaits}, "population 'default' (shipped adults)"
 
 
-__all__ = ["DesignSource", "resolve_design", "recommended_trial", "load_run_study", "source_gaitsets",
+__all__ = ["DesignSource", "resolve_design", "load_run_study", "source_gaitsets",
            "SET_ORDER", "RECOMMENDED"]

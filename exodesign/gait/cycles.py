@@ -120,6 +120,8 @@ class Cycles:
         """Subset of cycles (index: int array or bool mask [K]); subject_index kept as is."""
         idx = np.arange(self.n_cycles)[np.asarray(index)]
         info = None if self.info is None else self.info.iloc[idx].reset_index(drop=True)
+        assert self.closure_gap is not None and self.moments is not None  # set by __post_init__
+        assert self.moment_source is not None
         return Cycles(self.angles[idx], self.duration_s[idx], self.duration_source[idx],
                       self.subject_index[idx], self.side[idx], self.speed_mps[idx],
                       self.source[idx], self.closure_gap[idx], info, self.moments[idx],
@@ -137,6 +139,7 @@ class Cycles:
     @property
     def has_moments(self) -> np.ndarray:
         """[K] bool: the cycle has moments at every sample."""
+        assert self.moments is not None         # set by __post_init__
         return np.isfinite(self.moments).all(axis=(1, 2))
 
     def resampled(self, n_samples: int) -> "Cycles":
@@ -146,13 +149,14 @@ class Cycles:
         mom = np.full((self.n_cycles, n_samples, 3), np.nan)
         have = self.has_moments
         if have.any():
+            assert self.moments is not None     # set by __post_init__
             mom[have] = resample_closed(self.moments[have], n_samples)
         return replace(self, angles=resample_closed(self.angles, n_samples), moments=mom)
 
     @staticmethod
-    def concat(*parts: "Cycles") -> "Cycles":
+    def concat(*given: "Cycles | None") -> "Cycles":
         """Concatenate (subject_index kept as given: offset it first if tables are joined)."""
-        parts = [p for p in parts if p is not None]
+        parts = [p for p in given if p is not None]
         if not parts:
             raise ValueError("nothing to concatenate")
         ts = {p.n_samples for p in parts if p.n_cycles}
@@ -368,8 +372,8 @@ def cut_cycles(series: AngleSeries, events, n_samples: int = 101,
         closed, gap = close_cycle(np.stack(rows))
     else:
         closed, gap = np.zeros((0, n_samples, 3)), np.zeros((0, 3))
-    starts, ends = np.asarray(starts, float), np.asarray(ends, float)
-    return CutCycles(angles=closed, start_s=starts, end_s=ends, duration_s=ends - starts,
+    start_s, end_s = np.asarray(starts, float), np.asarray(ends, float)
+    return CutCycles(angles=closed, start_s=start_s, end_s=end_s, duration_s=end_s - start_s,
                      closure_gap=gap, n_raw_samples=np.asarray(nraw, dtype=np.int64))
 
 

@@ -25,6 +25,7 @@ import warnings
 from dataclasses import dataclass, replace
 from importlib import resources
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -148,8 +149,9 @@ def _fukuchi(n_samples: int, artefacts: str) -> DatasetCycles:
         if m is None or f.name not in meta.index:
             raise GaitDataError(str(meta_path), "Filename", f"no metadata row for {f.name}")
         a, raw = read_fukuchi_cycle(f)
-        records.append((f"fukuchi-run-{m.group(1)}", int(m.group(2)), f.name, a,
-                        meta.loc[f.name], max_step(raw)))
+        meta_row = meta.loc[f.name]
+        assert isinstance(meta_row, pd.Series)   # Filename is unique in the shipped metadata: one row
+        records.append((f"fukuchi-run-{m.group(1)}", int(m.group(2)), f.name, a, meta_row, max_step(raw)))
     dropped, kept = [], []
     for rec in records:
         sid, _, fname, a, _, step = rec
@@ -438,7 +440,7 @@ class OpenSimExample:
     grf_columns: dict           # side → vertical GRF column
 
 
-OPENSIM_EXAMPLES = {
+OPENSIM_EXAMPLES: dict[str, dict[str, Any]] = {
     "gait2392": {"folder": "opensim-gait2392-walking",
                  "coordinates": "gait2392_subject01_walk1_ik.mot",
                  "grf": "gait2392_subject01_walk1_grf.mot",

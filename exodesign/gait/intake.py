@@ -110,6 +110,7 @@ def check_record_closes(series: AngleSeries, gait: str) -> np.ndarray:
     j = int(np.argmax(np.abs(gap)))
     if abs(gap[j]) >= CLOSE_GAP_DEG:
         gaps = ", ".join(f"{n.split('_')[0]} {abs(g):.1f}°" for n, g in zip(ANGLE_NAMES, gap))
+        assert series.time_s is not None       # a record taken whole is cut by its time column
         raise GaitDataError(series.source, series.columns[j] if series.columns else ANGLE_NAMES[j],
                             f"the record ({series.time_s[-1] - series.time_s[0]:.2f} s) would be one {gait} cycle "
                             f"but its ends differ by {abs(gap[j]):.1f}° at the {ANGLE_NAMES[j]} ({gaps}; at most "

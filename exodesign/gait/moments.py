@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass
-from functools import lru_cache
 
 import numpy as np
 
@@ -203,24 +202,17 @@ def read_moment_csv(path, *, units: str | None = None, mass_kg=None, side: str =
 
 
 # ---------------------------------------------------------------- checks
-@lru_cache(maxsize=4)
-def reference_moments(gait: str, n_samples: int) -> np.ndarray:
-    """Mean moment cycle [T, 3] N·m/kg of the shipped default population's ``gait``."""
-    from .population import load_population
-
-    gs = load_population("default", n_samples=n_samples).gait(gait)
-    return np.asarray(gs.moments_per_kg)[gs.has_moments].mean(axis=0)
+def moment_correlations(per_kg, reference) -> np.ndarray:
+    """C [3, 3]: correlation of the mean cycle's moment j (per_kg [K, T, 3]) with moment k of
+    ``reference`` [T, 3] N·m/kg (the shipped mean: ``population.reference_moments``)."""
+    return cross_correlations(per_kg, reference)
 
 
-def moment_correlations(per_kg, gait: str) -> np.ndarray:
-    """C [3, 3]: correlation of the mean cycle's moment j (per_kg [K, T, 3]) with the shipped k."""
-    return cross_correlations(per_kg, reference_moments(gait, np.shape(per_kg)[-2]))
-
-
-def check_moments(source: str, per_kg, gait: str, columns=None, shape_check: bool = True) -> None:
+def check_moments(source: str, per_kg, gait: str, reference=None, columns=None, shape_check: bool = True) -> None:
     """Raise :class:`GaitDataError` (naming the column) unless cycles of moments per kg
-    [K, T, 3] N·m/kg are finite, of a plausible size and, with ``shape_check``, shaped like the
-    shipped population's moments of ``gait`` (signs, column order)."""
+    [K, T, 3] N·m/kg are finite, of a plausible size and, with ``shape_check``, shaped like
+    ``reference`` [T, 3] N·m/kg, the shipped population's mean moments of ``gait`` (signs, column
+    order; needed with ``shape_check``)."""
     m = np.asarray(per_kg, dtype=np.float64)
     names = list(columns) if columns is not None else list(MOMENT_NAMES)
     check_finite(source, m.reshape(-1, 3), names)
@@ -237,7 +229,9 @@ def check_moments(source: str, per_kg, gait: str, columns=None, shape_check: boo
                                           "not N·m?")
     if not shape_check:
         return
-    C = moment_correlations(m, gait)
+    if reference is None:
+        raise ValueError("check_moments: shape_check needs the reference moments (population.reference_moments)")
+    C = moment_correlations(m, reference)
     for j, name in enumerate(MOMENT_NAMES):
         own = C[j, j]
         if own >= MIN_CORRELATION:

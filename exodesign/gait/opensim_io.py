@@ -21,8 +21,6 @@ label line contains a tab, otherwise whitespace separated.
 """
 from __future__ import annotations
 
-import os
-import tempfile
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -30,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import GaitDataError
+from ..files import write_text
 from .validate import check_labels
 
 _SIMM_KEYS = ("name", "datacolumns", "datarows", "range", "units", "wrtabs")
@@ -329,14 +328,5 @@ def write_opensim_table(path, labels, data, *, in_degrees: bool, name: str = "ex
     out += ["\t".join(f"{v:.17g}" for v in row) for row in data]
     text = "\n".join(out) + "\n"
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    write_text(path, text)
     return path

@@ -104,6 +104,7 @@ class GaitSet:
     @property
     def has_moments(self) -> np.ndarray:
         """[S] bool: the subject has moments at every sample."""
+        assert self.moments_per_kg is not None  # set by __post_init__
         return np.isfinite(self.moments_per_kg).all(axis=(1, 2))
 
     @property
@@ -188,6 +189,7 @@ class GaitSet:
             sel = cycles.subject_index == i
             mean[i], sd[i] = mean_and_sd(cycles.angles[sel])
             if (sel & with_moments).any():
+                assert cycles.moments is not None   # set by Cycles.__post_init__
                 mom[i] = cycles.moments[sel & with_moments].mean(axis=0)
             dur[i] = cycles.duration_s[sel].mean()
             kinds = np.unique(cycles.duration_source[sel])
@@ -206,9 +208,9 @@ class GaitSet:
         return cls.from_cycles(ds.gait, ds.subjects, ds.cycles, n_samples)
 
     @staticmethod
-    def concat(*sets: "GaitSet") -> "GaitSet":
+    def concat(*given: "GaitSet | None") -> "GaitSet":
         """Join GaitSets of the same gait and sample count (subject ids must be distinct)."""
-        sets = [s for s in sets if s is not None]
+        sets = [s for s in given if s is not None]
         if not sets:
             raise ValueError("nothing to concatenate")
         if len(sets) == 1:
@@ -399,6 +401,91 @@ class Population:
         return f"Population({self.name!r}; {body})"
 
 
+# ---------------------------------------------------------------- mean-cycle rows: heights, draws, durations
+#
+# These work on the per-subject mean-cycle arrays and leave ``cycles`` as it is, unlike
+# :meth:`GaitSet.select` and :meth:`GaitSet.concat`, which average the cycles again (and so would
+# undo a rescaled height, a drawn population or a study's cycle duration, and refuse the repeated
+# subject ids of rescaled copies).
+
+#: How a rescaled subject's body mass follows the height: constant BMI or kept.
+MASS_RULES = ("bmi", "keep")
+
+
+def rescale_gaitset(gs, height_m: float, mass: str = "keep"):
+    """The GaitSet with every subject given body height ``height_m`` [m].
+
+    Joint angles, rates and cycle durations stay each subject's own; segment lengths and
+    attachments follow the height (the kinematics scale with ``height_m``). ``mass="bmi"``
+    scales each body mass by (height_m / own height)² (constant BMI), ``"keep"`` keeps it.
+    The subject's own height is kept in ``source_height_m`` (the first rescaling's).
+    """
+    if mass not in MASS_RULES:
+        raise ValueError(f"mass must be one of {MASS_RULES}, got {mass!r}")
+    sub = gs.subjects.copy()
+    h0 = sub["height_m"].to_numpy(dtype=np.float64)
+    if "source_height_m" not in sub:
+        sub["source_height_m"] = h0
+    ratio = float(height_m) / h0
+    sub["height_m"] = np.full(len(sub), float(height_m))
+    if mass == "bmi" and "mass_kg" in sub:
+        sub["mass_kg"] = sub["mass_kg"].to_numpy(dtype=np.float64) * ratio ** 2
+    if "leg_length_m" in sub:
+        sub["leg_length_m"] = pd.to_numeric(sub["leg_length_m"], errors="coerce").to_numpy(dtype=np.float64) * ratio
+    return replace(gs, subjects=sub)
+
+
+def take_subjects(gs, index):
+    """The GaitSet restricted to rows ``index`` (arrays indexed; ``cycles`` left as it is, as
+    :func:`resample_gaitset` does)."""
+    index = np.asarray(index, dtype=int)
+    take = lambda a: np.asarray(a)[index]  # noqa: E731
+    return replace(gs, subjects=gs.subjects.iloc[index].reset_index(drop=True), angles=take(gs.angles),
+                   angles_sd=take(gs.angles_sd), rates=take(gs.rates), duration_s=take(gs.duration_s),
+                   duration_source=take(gs.duration_source), n_cycles=take(gs.n_cycles),
+                   moments_per_kg=take(gs.moments_per_kg))
+
+
+def concat_gaitsets(sets):
+    """One GaitSet of the subjects of several sets of the same gait and phase grid (rows in order)."""
+    sets = list(sets)
+    if len(sets) == 1:
+        return sets[0]
+    first = sets[0]
+    cat = lambda name: np.concatenate([np.asarray(getattr(s, name)) for s in sets])  # noqa: E731
+    return replace(first, subjects=pd.concat([s.subjects for s in sets], ignore_index=True), angles=cat("angles"),
+                   angles_sd=cat("angles_sd"), rates=cat("rates"), duration_s=cat("duration_s"),
+                   duration_source=cat("duration_source"), n_cycles=cat("n_cycles"),
+                   moments_per_kg=cat("moments_per_kg"))
+
+
+def resample_gaitset(gs, n: int, mean: float, sd: float, seed: int, gait_index: int):
+    """n subjects drawn with replacement from gs, each given a height from N(mean, sd) [m].
+
+    Joint angles and cycle durations stay the subject's own; segment lengths and attachments
+    follow the drawn height. Heights are clipped to 1.2–2.2 m. Draws: numpy
+    ``default_rng([seed, gait_index])``.
+    """
+    rng = np.random.default_rng([seed, gait_index])
+    pick = rng.integers(0, gs.n_subjects, n)
+    heights = np.clip(rng.normal(mean, sd, n), 1.2, 2.2)
+    drawn = take_subjects(gs, pick)
+    sub = drawn.subjects.copy()
+    sub["source_subject_id"] = sub["subject_id"]
+    sub["subject_id"] = [f"{gs.gait}-resampled-{i:05d}" for i in range(n)]
+    sub["height_m"] = heights
+    return replace(drawn, subjects=sub)
+
+
+def with_duration(gaitset, duration_s: float):
+    """The GaitSet with every cycle duration replaced by ``duration_s`` [s] (rates rescaled:
+    dθ/dt ∝ 1/T)."""
+    factor = np.asarray(gaitset.duration_s, float) / float(duration_s)
+    rates = np.asarray(gaitset.rates) * factor[:, None, None]
+    return replace(gaitset, rates=rates, duration_s=np.full(gaitset.n_subjects, float(duration_s)),
+                   duration_source=np.full(gaitset.n_subjects, "study", dtype=object))
+
+
 # ---------------------------------------------------------------- shipped populations
 
 POPULATIONS = ("default", "all", "wbds", "lencioni", "fukuchi")
@@ -433,6 +520,21 @@ def load_population(name: str = "default", n_samples: int = 101) -> Population:
         info = None if gs.cycles.info is None else gs.cycles.info.copy()
         fresh[g] = replace(gs, subjects=gs.subjects.copy(), cycles=replace(gs.cycles, info=info))
     return Population(fresh, name=name)
+
+
+@functools.lru_cache(maxsize=4)
+def reference_cycle(gait: str, n_samples: int) -> np.ndarray:
+    """Mean joint angles [T, 3] rad of the shipped default population's ``gait`` cycles (what a
+    user's cycles are compared with: ``gait.shape.check_joint_shapes``)."""
+    return np.asarray(load_population("default", n_samples=n_samples).gait(gait).angles).mean(axis=0)
+
+
+@functools.lru_cache(maxsize=4)
+def reference_moments(gait: str, n_samples: int) -> np.ndarray:
+    """Mean moment cycle [T, 3] N·m/kg of the shipped default population's ``gait`` (what a
+    user's moments are compared with: ``gait.moments.check_moments``)."""
+    gs = load_population("default", n_samples=n_samples).gait(gait)
+    return np.asarray(gs.moments_per_kg)[gs.has_moments].mean(axis=0)
 
 
 # ---------------------------------------------------------------- user files
@@ -568,7 +670,8 @@ def load_gait_files(paths, *, gait: str, height_m: float, subject_id: str | None
     moments = [None if m is None else Path(m) for m in moments]
     if len(moments) != len(paths):
         raise GaitDataError(str(paths[0]), "moments", f"{len(moments)} moment file(s) for {len(paths)} angle file(s)")
-    angles, durs, dsrc, sources, gaps, moms, msrcs, sidev, infos, duties = [], [], [], [], [], [], [], [], [], []
+    angles, dsrc, sources, gaps, moms, msrcs, sidev, infos, duties = [], [], [], [], [], [], [], [], []
+    durs: list[np.ndarray | list[float]] = []
     tables: dict = {}
     g = None
     series = None
@@ -699,7 +802,7 @@ def load_gait_files(paths, *, gait: str, height_m: float, subject_id: str | None
     if shape_check:
         from .shape import check_joint_shapes
 
-        check_joint_shapes(label, a, gait, columns=getattr(series, "columns", None))
+        check_joint_shapes(label, a, gait, reference_cycle(gait, a.shape[-2]), columns=getattr(series, "columns", None))
     dur = np.concatenate(durs)
     finite = [d for d in duties if np.isfinite(d)]
     check_gait_type(label, gait, a, dur, float(np.mean(finite)) if finite else float("nan"))
@@ -708,7 +811,8 @@ def load_gait_files(paths, *, gait: str, height_m: float, subject_id: str | None
         from .moments import check_moments
 
         mlabel = next(str(m) for m in moments if m is not None)
-        check_moments(mlabel, mom[have], gait, shape_check=shape_check)
+        check_moments(mlabel, mom[have], gait, reference_moments(gait, mom.shape[-2]) if shape_check else None,
+                      shape_check=shape_check)
     info = pd.DataFrame([row for part in infos for row in part])
     cycles = Cycles(angles=a, duration_s=dur, duration_source=np.concatenate(dsrc),
                     subject_index=np.zeros(k, dtype=np.int64), side=np.concatenate(sidev),
@@ -732,6 +836,7 @@ def intake_record(gs: GaitSet) -> list[dict]:
     if info is None or "events_from" not in info:
         return []
     ids = np.asarray(gs.subject_ids, dtype=object)[gs.cycles.subject_index]
+    assert gs.cycles.closure_gap is not None    # set by Cycles.__post_init__
     out = []
     keys = list(zip(ids, gs.cycles.source, gs.cycles.side))
     for key in dict.fromkeys(keys):

@@ -13,8 +13,6 @@ unusual gait (pathology, an orthosis) passes with ``shape_check=False``.
 """
 from __future__ import annotations
 
-from functools import lru_cache
-
 import numpy as np
 
 from ..errors import GaitDataError
@@ -24,14 +22,6 @@ MIN_CORRELATION = 0.3
 JOINT_NAMES = ("hip_flexion", "knee_flexion", "ankle_dorsiflexion")
 SIGN_HINT = {"hip_flexion": "extension positive?", "knee_flexion": "extension positive? (knee_sign / model)",
              "ankle_dorsiflexion": "plantar flexion positive?"}
-
-
-@lru_cache(maxsize=4)
-def reference_cycle(gait: str, n_samples: int) -> np.ndarray:
-    """Mean joint angles [T, 3] rad of the shipped default population's ``gait`` cycles."""
-    from .population import load_population
-
-    return np.asarray(load_population("default", n_samples=n_samples).gait(gait).angles).mean(axis=0)
 
 
 def _corr(a, b) -> float:
@@ -63,15 +53,16 @@ def likely_cause(C, j: int, names, kinds, sign_hint: str, unlike: str) -> str:
     return unlike
 
 
-def shape_correlations(angles, gait: str) -> np.ndarray:
-    """C [3, 3]: correlation of the mean cycle's joint j (angles [C, T, 3] rad) with the shipped
-    population's joint k."""
-    return cross_correlations(angles, reference_cycle(gait, np.shape(angles)[-2]))
+def shape_correlations(angles, reference) -> np.ndarray:
+    """C [3, 3]: correlation of the mean cycle's joint j (angles [C, T, 3] rad) with joint k of
+    ``reference`` [T, 3] rad (the shipped population's mean cycle: ``population.reference_cycle``)."""
+    return cross_correlations(angles, reference)
 
 
-def check_joint_shapes(source: str, angles, gait: str, columns=None) -> None:
-    """Raise :class:`GaitDataError` naming the column when a joint does not look like itself."""
-    C = shape_correlations(angles, gait)
+def check_joint_shapes(source: str, angles, gait: str, reference, columns=None) -> None:
+    """Raise :class:`GaitDataError` naming the column when a joint of ``angles`` [C, T, 3] rad does
+    not look like itself in ``reference`` [T, 3] rad, the shipped mean ``gait`` cycle."""
+    C = shape_correlations(angles, reference)
     names = list(columns) if columns is not None else list(JOINT_NAMES)
     for j, joint in enumerate(JOINT_NAMES):
         own = C[j, j]

@@ -172,8 +172,7 @@ def foot_flat_sign(omega_z, omega_norm, rate_hz) -> tuple[float, float]:
             vals.append(np.mean(omega_z[e:e + k]))
     if not vals:
         return 1.0, 0.0
-    vals = np.asarray(vals)
-    frac_neg = float(np.mean(vals < 0))
+    frac_neg = float(np.mean(np.asarray(vals) < 0))
     sign = 1.0 if frac_neg >= 0.5 else -1.0
     agree = max(frac_neg, 1 - frac_neg)
     return sign, agree / max(1e-9, 1 - agree) if agree < 1 else float("inf")

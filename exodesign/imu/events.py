@@ -120,8 +120,8 @@ def detect_events(omega_z, rate_hz: float, segment: str = "foot", t0: float = 0.
         tos.append(to)
         mss.append(_parabolic(ms_sig, int(p)))
         prev_ic = ic
-    ics, tos, mss = (np.asarray(v, dtype=np.float64) for v in (ics, tos, mss))
-    return GaitEvents(ic_s=t0 + ics / rate_hz, to_s=t0 + tos / rate_hz, ms_s=t0 + mss / rate_hz,
+    ic_a, to_a, ms_a = (np.asarray(v, dtype=np.float64) for v in (ics, tos, mss))
+    return GaitEvents(ic_s=t0 + ic_a / rate_hz, to_s=t0 + to_a / rate_hz, ms_s=t0 + ms_a / rate_hz,
                       segment=segment)
 
 

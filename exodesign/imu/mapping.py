@@ -39,6 +39,7 @@ import re
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import yaml
@@ -156,7 +157,7 @@ def _placement(source, name, spec) -> SensorPlacement:
 
 
 def _check_unique(source, sensors) -> None:
-    seen = {}
+    seen: dict[tuple, str] = {}
     for p in sensors.values():
         if p.key in seen:
             where = p.segment + (f" {p.side}" if p.side else "")
@@ -190,7 +191,7 @@ def read_mapping(path) -> ImuMapping:
         raise InputError(src, "sensors", "missing or empty: list each sensor with its segment and side")
     sensors = {str(k).strip(): _placement(src, str(k).strip(), v) for k, v in data["sensors"].items()}
     _check_unique(src, sensors)
-    kw = {}
+    kw: dict[str, Any] = {}
     if "rate_hz" in data:
         kw["rate_hz"] = _number(src, "rate_hz", data["rate_hz"], 0.0, 1e5)
     units = data.get("units", {})

@@ -22,12 +22,13 @@ over the selected cycles of both legs (each normalised to its own stride) and
 from __future__ import annotations
 
 import json
-import os
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from ..files import StagedFiles
 from ..gait.series import ANGLE_NAMES
 
 SD_NAMES = tuple(f"{a}_sd_deg" for a in ANGLE_NAMES)
@@ -135,8 +136,7 @@ def write_result(result, out, plot: bool = False, extra: dict | None = None) -> 
     out = Path(out)
     stem, folder = out.stem, out.parent
     folder.mkdir(parents=True, exist_ok=True)
-    pid = os.getpid()
-    plan = []   # (final path, writer)
+    plan: list[tuple[Path, Callable[..., object]]] = []   # (final path, writer)
     plan.append((out, lambda p: mean_cycle_frame(result.mean, result.sd, result.duration_s)
                  .to_csv(p, index=False, float_format="%.10g")))
     if len(result.sides) > 1:
@@ -160,20 +160,7 @@ def write_result(result, out, plot: bool = False, extra: dict | None = None) -> 
         json.dumps(_clean(summary), indent=2, default=_json_default) + "\n")))
     if plot:
         plan.append((folder / f"{stem}.png", lambda p: plot_cycles(result, p)))
-    tmps = []
-    try:
+    with StagedFiles() as staged:
         for final, writer in plan:
-            # keep the real suffix last: matplotlib picks the format from it
-            tmp = final.with_name(f".{final.stem}.partial-{pid}{final.suffix}")
-            tmps.append((tmp, final))
-            writer(tmp)
-        for tmp, final in tmps:
-            os.replace(tmp, final)
-    except BaseException:
-        for tmp, _ in tmps:
-            try:
-                tmp.unlink()
-            except FileNotFoundError:
-                pass
-        raise
-    return [final for _, final in tmps]
+            staged.add(final, writer, keep_suffix=True)    # matplotlib picks the format from the suffix
+        return staged.commit()

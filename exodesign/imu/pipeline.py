@@ -14,6 +14,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -122,10 +123,10 @@ def load_sensors(files, mapping: ImuMapping, sides=("R", "L"),
         warn(f"sensors not in the mapping, ignored: {', '.join(unmapped)}")
     rates = {k: r.rate_hz for k, r in out.items()}
     r0 = next(iter(rates.values()))
-    for k, r in rates.items():
-        if abs(r - r0) > 0.01 * r0:
+    for k, hz in rates.items():
+        if abs(hz - r0) > 0.01 * r0:
             rec = out[k]
-            raise InputError(rec.source, rec.name, f"sampling rate {r:g} Hz differs from the other "
+            raise InputError(rec.source, rec.name, f"sampling rate {hz:g} Hz differs from the other "
                                                    f"sensors' {r0:g} Hz: resample to one rate first")
     # common time base: the overlap of all records on the sample grid
     idx = {k: np.round(r.time_s * r0).astype(np.int64) for k, r in out.items()}
@@ -351,7 +352,7 @@ def segment_kinematics(sensors: dict, mapping: ImuMapping, static_s=None, *,
         tilt[k] = float(np.degrees(np.arcsin(min(1.0, abs(np.dot(z, y))))))
         z = z - np.dot(z, y) * y
         z_s[k] = z / np.linalg.norm(z)
-    phi = {}
+    phi: dict[tuple[str, str], np.ndarray] = {}
     for side in sides_present:
         order = [("shank", side), ("thigh", side), ("foot", side)]
         for k in order:
@@ -472,23 +473,68 @@ HEADING_WINDOW = (0.1, 0.4)     # part of the cycle after a heel strike: that le
 HEADING_MIN_STANCES = 4
 HEADING_AGREE_MIN = 0.75        # ≥ this share of stances agree: heading confirmed
 HEADING_AGREE_MAX_WRONG = 0.25  # ≤ this share agree: the heading is 180° off (error)
+#: Largest heading error [deg] of the pelvis frame from the walking direction (beyond its 99 %
+#: bound) that is accepted: a hint naming the sensor axis nearest to forward is at most 54.7° off
+#: (the angle of (1, 1, 1) to an axis), so 60° refuses no right hint however the sensor is turned.
+HEADING_MAX_ERROR_DEG = 60.0
+HEADING_Z99 = 2.576             # two-sided 99 % normal quantile for the confidence bound
+HEADING_HALF_TURN_DEG = 135.0   # an error at least this large is worded "about 180° off"
+
+
+def walking_heading_error(time_s, a_fwd, a_lat, strikes: dict) -> tuple:
+    """Angle [rad] of the pelvis X from the walking direction in the horizontal plane, and its SD.
+
+    time_s [N] s; a_fwd, a_lat [N] m/s²: horizontal pelvis acceleration along its forward X and
+    right Z; strikes {"R"/"L": [E] s} heel strikes of both feet. The mean acceleration vector over
+    each stance (10–40 % of the cycle after that foot's heel strike) is the same for both feet
+    forward and backward (braking, propulsion) and opposite sideways (toward the midline), so
+    d = mean(left stances) − mean(right stances) points to the walking's right: the error is
+    atan2(d_X, d_Z), + when the walking's right lies toward the pelvis X. SD from the spread of the
+    stance vectors across d (rad). (None, None) without 2 stances of each foot.
+    """
+    t = np.asarray(time_s, dtype=np.float64)
+    a = np.column_stack([a_fwd, a_lat])
+    v = {}
+    for side in ("R", "L"):
+        ic = np.asarray(strikes.get(side, ()), dtype=np.float64)
+        if ic.size < 2:
+            return None, None
+        win = ic[:, None] + np.asarray(HEADING_WINDOW) * float(np.median(np.diff(ic)))   # [E, 2] s
+        i0, i1 = np.searchsorted(t, win).T
+        keep = (i1 < len(t)) & (i1 - i0 >= 2)
+        v[side] = np.asarray([a[j0:j1].mean(axis=0) for j0, j1 in zip(i0[keep], i1[keep])]).reshape(-1, 2)
+        if len(v[side]) < 2:
+            return None, None
+    dvec = v["L"].mean(axis=0) - v["R"].mean(axis=0)
+    norm = float(np.linalg.norm(dvec))
+    if norm == 0.0:
+        return None, None
+    perp = np.array([dvec[1], -dvec[0]]) / norm
+    var = sum(np.var(v[s] @ perp, ddof=1) / len(v[s]) for s in "RL")
+    return float(np.arctan2(dvec[0], dvec[1])), float(np.sqrt(var) / norm)
 
 
 def pelvis_heading_check(kin: SegmentKinematics, pelvis: SensorData, events: dict,
-                         mapping: ImuMapping) -> dict:
+                         mapping: ImuMapping, other_events: dict | None = None) -> dict:
     """Check the pelvis heading (hint, magnetometer or thighs) against the walking itself.
 
     While one foot is on the ground the ground pushes the body toward the midline: between 10 %
     and 40 % of the cycle after a heel strike of the right foot, the pelvis accelerates to the
     left (−Z), after one of the left foot to the right (+Z). The horizontal acceleration of the
     pelvis sensor [m/s²] (gravity removed) along the pelvis Z axis is averaged over each such
-    stance; with a heading 180° off, Z points to the left and the signs flip.
-    Returns {"checked", "n_stances", "agree_fraction", "median_medial_acc_ms2"}; raises
-    InputError when at most 25 % of the stances agree, warns below 75 %.
+    stance; with a heading 180° off, Z points to the left and the signs flip. ``other_events``
+    {side: GaitEvents} of a side not processed (its sensor is there) serve the heading error only
+    (it needs both feet).
+    Returns {"checked", "n_stances", "agree_fraction", "median_medial_acc_ms2",
+    "heading_error_deg", "heading_error_sd_deg"}; raises InputError when at most 25 % of the
+    stances agree, or when the heading error (:func:`walking_heading_error`) exceeds
+    :data:`HEADING_MAX_ERROR_DEG` by more than its 99 % bound; warns below 75 % agreement.
     """
     kp = ("pelvis", None)
     place = mapping.by_segment()[kp]
-    out = {"checked": False, "n_stances": 0, "agree_fraction": None, "median_medial_acc_ms2": None}
+    out: dict[str, bool | int | float | None]
+    out = {"checked": False, "n_stances": 0, "agree_fraction": None, "median_medial_acc_ms2": None,
+           "heading_error_deg": None, "heading_error_sd_deg": None}
     if pelvis.acc is None:
         kin.notes.append("pelvis heading not checked: no accelerometer on the pelvis")
         return out
@@ -498,7 +544,10 @@ def pelvis_heading_check(kin: SegmentKinematics, pelvis: SensorData, events: dic
     z = z - np.outer(z @ up, up)
     z /= np.linalg.norm(z, axis=1)[:, None]
     a_lat = np.sum(a_w * z, axis=1)                  # [N] m/s², + to the right
-    medial = []
+    a_fwd = np.sum(a_w * np.cross(up, z), axis=1)    # [N] m/s², + forward (X = Y × Z)
+    strikes = {s: np.asarray(ev.ic_s) for s, ev in {**(other_events or {}), **events}.items()}
+    err, err_sd = walking_heading_error(t, a_fwd, a_lat, strikes)
+    medials = []
     for side, ev in events.items():
         ic = np.asarray(ev.ic_s)
         if ic.size < 2:
@@ -509,14 +558,16 @@ def pelvis_heading_check(kin: SegmentKinematics, pelvis: SensorData, events: dic
             if i1 >= len(t) or i1 - i0 < 2:
                 continue
             m = float(np.mean(a_lat[i0:i1]))
-            medial.append(-m if side == "R" else m)  # toward the midline: + when right
-    medial = np.asarray(medial)
+            medials.append(-m if side == "R" else m)  # toward the midline: + when right
+    medial = np.asarray(medials)
     out["n_stances"] = int(medial.size)
     if medial.size < HEADING_MIN_STANCES:
         kin.notes.append(f"pelvis heading not checked: {medial.size} stances (< {HEADING_MIN_STANCES})")
         return out
     agree = float(np.mean(medial > 0))
-    out.update(checked=True, agree_fraction=agree, median_medial_acc_ms2=float(np.median(medial)))
+    out.update(checked=True, agree_fraction=agree, median_medial_acc_ms2=float(np.median(medial)),
+               heading_error_deg=None if err is None else float(np.degrees(err)),
+               heading_error_sd_deg=None if err is None else float(np.degrees(err_sd)))
     how = kin.alignment[kp].z_source
     what = {"hint": f"the {'forward' if place.forward is not None else 'right'}: hint",
             "thighs": "the thighs (shared magnetic heading)"}.get(how, how)
@@ -530,12 +581,32 @@ def pelvis_heading_check(kin: SegmentKinematics, pelvis: SensorData, events: dic
         fix = f"{key}: {_axis_name(-np.asarray(hint))}, or check the mapping's sides"
     msg = (f"in {100 * (1 - agree):.0f} % of {medial.size} stances the pelvis accelerates toward the "
            f"stance leg instead of the midline")
+    half_turn = err is None or abs(err) >= np.radians(HEADING_HALF_TURN_DEG)
+    if agree <= HEADING_AGREE_MAX_WRONG and half_turn:
+        raise InputError(mapping.source, field_name, f"the pelvis heading from {what} is about "
+                                                     f"180° off the walking ({msg}): {fix}")
+    if err is not None and abs(err) - HEADING_Z99 * err_sd > np.radians(HEADING_MAX_ERROR_DEG):
+        if how == "hint":
+            walk = (np.array([np.cos(err), 0.0, -np.sin(err)]) if key == "forward"   # pelvis axes
+                    else np.array([np.sin(err), 0.0, np.cos(err)]))
+            fix = f"{key}: {_axis_name(kin.alignment[kp].r_sb @ walk)}, or check the mapping's sides"
+        raise InputError(mapping.source, field_name, f"the pelvis heading from {what} is "
+                                                     f"{abs(np.degrees(err)):.0f}° ± "
+                                                     f"{HEADING_Z99 * np.degrees(err_sd):.0f}° (99 %) off the "
+                                                     f"walking direction of {medial.size} stances (more than "
+                                                     f"{HEADING_MAX_ERROR_DEG:g}°): {fix}")
     if agree <= HEADING_AGREE_MAX_WRONG:
         raise InputError(mapping.source, field_name, f"the pelvis heading from {what} is about "
                                                      f"180° off the walking ({msg}): {fix}")
     kin.notes.append(f"pelvis heading ({how}) agrees with the walking in {100 * agree:.0f} % of "
                      f"{medial.size} stances (median medial acceleration "
                      f"{out['median_medial_acc_ms2']:.2f} m/s²)")
+    if err is not None:
+        kin.notes.append(f"pelvis heading ({how}) {np.degrees(err):+.0f}° ± {np.degrees(err_sd):.0f}° (1 SD) "
+                         "from the walking direction")
+    else:
+        kin.notes.append("pelvis heading error from the walking direction not estimated: it needs "
+                         "at least 2 stances of each foot")
     if agree < HEADING_AGREE_MIN:
         warn(f"{mapping.source}: {field_name}: the pelvis heading from {what} is doubtful: the "
              f"pelvis accelerates toward the midline in only {100 * agree:.0f} % of "
@@ -587,6 +658,7 @@ class ImuGait:
 
     def summary(self) -> dict:
         """Numbers for the JSON sidecar (degrees labelled)."""
+        out: dict[str, Any]
         out = {"sources": self.sources, "sides": list(self.sides),
                "orientation_source": self.kinematics.orientation_source,
                "rate_hz": self.kinematics.rate_hz,
@@ -691,7 +763,13 @@ def process_sensors(sensors: dict, mapping: ImuMapping, *, side: str = "both", n
             w[: kin.static[1]] = 0.0   # no events in the static pose
             ev = detect_events(w, kin.rate_hz, seg, t0=float(kin.time_s[0]))
             angles[s], events[s], evseg[s] = a, ev, seg
-        heading = pelvis_heading_check(kin, sensors[("pelvis", None)], events, mapping)
+        other = {}
+        for s in ("R", "L"):
+            if s not in sides and (seg, s) in kin.omega_z:      # the other foot, for the heading
+                w = kin.omega_z[(seg, s)].copy()
+                w[: kin.static[1]] = 0.0
+                other[s] = detect_events(w, kin.rate_hz, seg, t0=float(kin.time_s[0]))
+        heading = pelvis_heading_check(kin, sensors[("pelvis", None)], events, mapping, other)
         for s in sides:
             cycles[s] = side_cycles(source, s, kin.time_s, angles[s], events[s].ic_s, kin.filled,
                                     n_samples, n_steps)

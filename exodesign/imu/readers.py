@@ -225,8 +225,8 @@ def read_xsens_txt(path, *, rate_hz: float | None = None, gyr_units: str = "rad/
         if missing:
             raise InputError(src, missing[0], f"missing rotation-matrix column (columns found: "
                                               f"{found})")
-        m = _numeric(src, df, names).reshape(-1, 3, 3)
-        quat = _matrices_to_quat(src, "Mat[1][1]", m)
+        mats = _numeric(src, df, names).reshape(-1, 3, 3)
+        quat = _matrices_to_quat(src, "Mat[1][1]", mats)
         fields["quat"] = "Mat[1][1]"
     if acc is None and gyr is None and quat is None:
         raise InputError(src, "Acc_X", f"missing column: no Acc_*, Gyr_*, Quat_* or Mat[i][j] "
@@ -416,7 +416,8 @@ def read_imu_csv(path, *, rate_hz: float | None = None, gyr_units: str | None = 
         index = np.arange(len(df))
     out = {}
     for s, ch in channels.items():
-        sig, fields = {}, {}
+        sig: dict[str, np.ndarray | None] = {}
+        fields = {}
         for kind, axes in (("acc", "xyz"), ("gyr", "xyz"), ("mag", "xyz"), ("quat", "wxyz")):
             keys = [f"{kind}_{a}" for a in axes]
             have = [k for k in keys if k in ch]

@@ -124,7 +124,7 @@ def regularise(name, source, index, rate_hz, signals: dict, time_field: str,
     grid = np.arange(idx[0], idx[-1] + 1)
     missing = np.setdiff1d(grid, idx, assume_unique=True)
     filled = np.isin(grid, missing)
-    out = {}
+    out: dict[str, np.ndarray | None] = {}
     if missing.size:
         # longest run of missing samples
         runs = np.split(missing, np.flatnonzero(np.diff(missing) > 1) + 1)

@@ -150,7 +150,7 @@ def make_recording(cycles_r=None, cycles_l=None, *, stride_s: float = 1.1, n_str
         return out, ang
 
     # sensor places on the segments (segment axes, from the segment's proximal joint / pelvis origin)
-    place = {("pelvis", None): np.array([-0.10, 0.05, 0.0])}
+    place: dict[tuple[str, str | None], np.ndarray] = {("pelvis", None): np.array([-0.10, 0.05, 0.0])}
     for side, zs in (("R", 1.0), ("L", -1.0)):
         place[("thigh", side)] = np.array([0.03, -0.45 * l_t, zs * 0.07])
         place[("shank", side)] = np.array([0.03, -0.35 * l_s, zs * 0.045])

@@ -19,6 +19,7 @@ better; the optimizer minimises its negative).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -62,6 +63,17 @@ NEAR_BOUND = 0.01
 
 
 # ---- objectives ---------------------------------------------------------------------------------
+def objective_with_unit(name: str, v: float) -> str:
+    """An objective's value (natural sign) with its unit: volume [m³] in cm³, velocities in m/s."""
+    if not np.isfinite(v):
+        return "–" if np.isnan(v) else ("∞" if v > 0 else "−∞")
+    if name == "volume":
+        return f"{v * 1e6:.1f} cm³"
+    if name.endswith("_velocity"):
+        return f"{v:.4f} m/s"
+    return f"{v:+.3f}"
+
+
 def reference_point(objective_names) -> np.ndarray:
     """The hypervolume reference point [k] for objectives in stored (minimised) form."""
     try:
@@ -131,7 +143,7 @@ def trials_table(optuna_study, problem) -> pd.DataFrame:
     trials = optuna_study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))
     rows = []
     for t in trials:
-        row = {"number": int(t.number)}
+        row: dict[str, Any] = {"number": int(t.number)}
         gen = _generation(t)
         row["generation"] = None if gen is None else int(gen)
         values = list(t.values) if t.values is not None else [np.nan] * len(objectives)

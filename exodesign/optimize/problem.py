@@ -38,6 +38,7 @@ McKibben limits themselves.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -51,13 +52,16 @@ from ..robustness import FitDraws, draw_fit_errors, fit_shares, point_map
 from ..sizing import SizingLimits, size_closed_form, size_cvxpy
 from ..study import ACTION_MUSCLE, ASSIST_OBJECTIVES, Study
 
+if TYPE_CHECKING:
+    from ..gait.population import GaitSet
+
 
 @dataclass(frozen=True)
 class GaitData:
     """One gait of the population as the problem uses it."""
 
     name: str
-    gaitset: object            # GaitSet
+    gaitset: GaitSet
     prepared: PreparedGait
     mass_kg: np.ndarray        # [S] kg
     phase: np.ndarray          # [T] fraction
@@ -121,14 +125,6 @@ class Evaluation:
         return np.clip(self.G, 0.0, None).sum(axis=1)
 
 
-def with_duration(gaitset, duration_s: float):
-    """The GaitSet with every cycle duration replaced (rates rescaled: dθ/dt ∝ 1/T)."""
-    factor = np.asarray(gaitset.duration_s, float) / float(duration_s)
-    rates = np.asarray(gaitset.rates) * factor[:, None, None]
-    return replace(gaitset, rates=rates, duration_s=np.full(gaitset.n_subjects, float(duration_s)),
-                   duration_source=np.full(gaitset.n_subjects, "study", dtype=object))
-
-
 class Problem:
     """The optimization problem of a study over its population.
 
@@ -171,6 +167,7 @@ class Problem:
         self.asked = self._asked_moments()
         a = study.assistance
         if self.asked:
+            assert a is not None  # moments are asked only by an assistance block
             names += (["assist.pressure"] if a.max_pressure else []) + (
                 ["assist.reached"] if a.min_reached is not None else []) + (
                 ["assist.valve"] if a.valve_conductance is not None else [])
@@ -234,6 +231,36 @@ class Problem:
                 else req.torque_nm_per_kg * np.asarray(mass_kg, float))
         return self.torque_safety_factor * need
 
+    def torque_ratios(self, batch, rest_length, tendon: dict, par: dict, prepared: dict | None = None,
+                      mass_kg: dict | None = None) -> np.ndarray:
+        """The worst wearer's torque capacity / requirement of every torque requirement [B, n_req].
+
+        Capacity: :func:`exodesign.kinematics.torque_capacity` of the requirement's muscle over its
+        phase window at the size's maximum pressure; requirement: :meth:`required_torque`.
+
+        Parameters
+        ----------
+        batch : DesignBatch (B)
+        rest_length : ndarray [B, 6] m
+        tendon : dict gait → ndarray [B, S_gait, 6] m
+        par : dict of [B, 6] size parameters (:meth:`size_parameters`)
+        prepared, mass_kg : dict gait → PreparedGait / body masses [S_gait] kg of other wearers
+            than the problem's own (None: the problem's)
+        """
+        ratios = np.full((batch.n_designs, len(self.requirements)), np.inf)
+        for q, req in enumerate(self.requirements):
+            gd = self.gaits[req.gait]
+            m = ACTION_MUSCLE[req.action]
+            pct = 100.0 * gd.phase
+            window = (pct >= req.phase_percent[0]) & (pct <= req.phase_percent[1])
+            prep = gd.prepared if prepared is None else prepared[req.gait]
+            cap = torque_capacity(batch, prep, m, rest_length[:, m], tendon[req.gait][:, :, m], window,
+                                  pressure=par["max_pressure"][:, m], diameter=par["diameter"][:, m],
+                                  braid_angle=par["braid_angle"][:, m], k=par["k"][:, m])
+            need = self.required_torque(req, gd.mass_kg if mass_kg is None else mass_kg[req.gait])
+            ratios[:, q] = (cap / need[None, :]).min(axis=1)
+        return ratios
+
     # ---- per-size parameters -------------------------------------------------------------
     def size_parameters(self, sizes) -> dict:
         """Arrays [B, 6] of each muscle's limits and force parameters from its catalogue size."""
@@ -285,18 +312,7 @@ class Problem:
         max_stretch = ((muscle_max - l0[:, None, :]) / l0[:, None, :]).max(axis=1)
         # moment-arm direction: the smallest moment arm in each muscle's action sense
         marm = np.stack([pk[g].moment_arm_min.min(axis=1) for g in order]).min(axis=0)
-        # torque requirements
-        ratios = np.full((B, len(self.requirements)), np.inf)
-        for q, req in enumerate(self.requirements):
-            gd = self.gaits[req.gait]
-            m = ACTION_MUSCLE[req.action]
-            pct = 100.0 * gd.phase
-            window = (pct >= req.phase_percent[0]) & (pct <= req.phase_percent[1])
-            cap = torque_capacity(batch, gd.prepared, m, l0[:, m], tendon[req.gait][:, :, m], window,
-                                  pressure=par["max_pressure"][:, m], diameter=par["diameter"][:, m],
-                                  braid_angle=par["braid_angle"][:, m], k=par["k"][:, m])
-            need = self.required_torque(req, gd.mass_kg)
-            ratios[:, q] = (cap / need[None, :]).min(axis=1)
+        ratios = self.torque_ratios(batch, l0, tendon, par)
         pn = self.pneumatics(batch, l0, tendon, par) if self.asked and self.uses_pneumatics else None
         if pn:
             air = np.stack([v.air_isothermal.sum(axis=-1).max(axis=1) for v in pn.values()]).max(axis=0) / RHO_N
@@ -325,9 +341,12 @@ class Problem:
                              rest_length=l0, max_contraction=par["max_contraction"], max_stretch=par["max_stretch"],
                              tendon_mode=self.fit_tendon_mode, tendon_length=sz.tendon_length,
                              standing_length_change=sz.standing_length_change)
-            G = np.concatenate([G, (self.study.robustness.share - fit.min_share)[:, None]], axis=1)
+            rob = self.study.robustness
+            assert rob is not None  # the fit draws come from the robustness block
+            G = np.concatenate([G, (rob.share - fit.min_share)[:, None]], axis=1)
         if pn:
             a = self.study.assistance
+            assert a is not None  # pneumatics run only for an assistance block
             extra = []
             if a.max_pressure:
                 extra.append(np.stack([v.pressure_violation.max(axis=1) for v in pn.values()]).max(axis=0))

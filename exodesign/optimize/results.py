@@ -13,12 +13,22 @@ Shapes: B designs, S wearers, 6 muscles.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..kinematics import as_batch, peaks, prepare_gait
 from ..robustness import fit_shares
 from ..sizing import within_limits
+
+if TYPE_CHECKING:   # annotations only: this module imports pandas, the study and the problem lazily
+    import pandas as pd
+
+    from ..gait.population import GaitSet
+    from ..geometry import Design
+    from ..sizes import SizeChart
+    from ..study import Study
+    from .problem import Evaluation, Problem
 
 
 def design_limits(problem, designs) -> tuple[np.ndarray, np.ndarray]:
@@ -70,7 +80,7 @@ def design_fit_shares(problem, design, gaitsets: dict | None = None):
 def gaits_in_range(gaitsets: dict, height_range_m) -> dict:
     """The wearers of each gait whose height lies in [low, high] m (None where none)."""
     lo, hi = height_range_m
-    out = {}
+    out: dict[str, GaitSet | None] = {}
     for g, gs in gaitsets.items():
         if gs is None:
             out[g] = None
@@ -97,7 +107,7 @@ class Recommendation:
     reason : str — why this design, in words
     """
 
-    design: object
+    design: Design
     candidate: int
     candidate_name: str
     trial: int
@@ -258,3 +268,344 @@ def margin_diagnosis(problem, x, size_index=None) -> list[str]:
         lines.append("no margin alone is the cause" + ("; without any margin the design would be feasible"
                                                       if not after else "; it stays infeasible without any margin"))
     return lines
+
+
+# ---- the whole analysis of a run (what the run folder's files show) --------------------------------
+#: Largest |difference| allowed between the problem's and an exported design's re-evaluated
+#: worst contraction / stretch (fractions of rest length).
+REPRODUCTION_TOL = 1e-9
+#: Least-infeasible trials reported (and exported) when nothing is feasible.
+N_LEAST_INFEASIBLE = 5
+#: Candidate geometries of the size chart: the knee point and the members of the ``both`` set
+#: nearest to it (each costs one problem evaluation per height interval, fit draws included).
+MAX_CHART_CANDIDATES = 16
+#: Subjects drawn per gait in the recommended design's figures (all if fewer).
+FIGURE_SUBJECTS = 400
+#: What the report shows of each worker's registry record.
+WORKER_FIELDS = ("index", "host", "pid", "seed", "status", "n_written", "n_dropped", "started_at", "stopped_at")
+
+
+@dataclass
+class RunAnalysis:
+    """Everything a run's report shows, computed from its stored trials (no files written).
+
+    Attributes
+    ----------
+    study, problem : the validated Study and its Problem
+    optuna_study_name : str
+    table : DataFrame — every trial (``pareto.trials_table``), one row per trial
+    sets : dict set name → ParetoSet (``walking``, ``running``, ``both``)
+    least : DataFrame — least-infeasible trials (empty when any trial is feasible)
+    exported : list[int] — trial numbers exported (every Pareto member + ``least``), E of them
+    X [E, n_var] m, SI [E, n_size] or None, ev : the problem's evaluation of ``exported`` (None if E = 0)
+    row_of : dict trial number → row of ``X``/``ev``
+    limits : (max contraction, max stretch) [E, 6] of the exported designs' sizes, or None
+    designs : dict (set name, trial) → Design, in the order of the set members (``designs/<set>_<n>.yaml``)
+    check : DataFrame — the reproduction check of each exported design (as read back from its YAML)
+    polished : list of dicts (one per polished trial) ; polished_designs : dict trial → Design
+    chart : SizeChart or None ; answer : Recommendation or None (``design``: the file's design)
+    recommended : dict — the recommended design as recorded in ``metadata.json`` (None: no trial)
+    verdict : dict or None — :func:`verdict` plus ``answer``
+    diagnosis : list[str] or None — why the least-infeasible trial fails, when nothing is feasible
+    pneumatics : (table, profiles) of the recommended design, or None
+    figure_design : (Design, EvaluationResult) — the recommended (or least-infeasible) design on at
+        most ``FIGURE_SUBJECTS`` wearers per gait, for its figures; None without figures or design
+    hypervolume : dict set name → hypervolume record (``hypervolume.json``)
+    counts : dict trial state → count (+ total, feasible) ; workers : list of worker records
+    warnings : list[str]
+    """
+
+    study: Study
+    problem: Problem
+    optuna_study_name: str
+    table: pd.DataFrame
+    sets: dict
+    least: pd.DataFrame
+    exported: list
+    X: np.ndarray
+    SI: np.ndarray | None
+    ev: Evaluation | None
+    row_of: dict
+    limits: tuple | None
+    designs: dict
+    check: pd.DataFrame
+    polished: list
+    polished_designs: dict
+    chart: SizeChart | None
+    answer: Recommendation | None
+    recommended: dict | None
+    verdict: dict | None
+    diagnosis: list | None
+    pneumatics: tuple | None
+    figure_design: tuple | None
+    hypervolume: dict
+    counts: dict
+    workers: list
+    warnings: list
+
+    @property
+    def any_feasible(self) -> bool:
+        return bool(self.table["feasible"].any()) if len(self.table) else False
+
+
+def _read_back(design, source: str):
+    """``design`` as its YAML file gives it back (the file's floats, its schema's checks)."""
+    import yaml
+
+    from ..geometry import Design
+
+    return Design.from_dict(yaml.safe_load(design.to_yaml()), source=source)
+
+
+def design_file_name(set_name: str, trial: int) -> str:
+    """Run-folder path of an exported design: ``designs/<set>_<trial>.yaml``."""
+    return f"designs/{set_name}_{int(trial)}.yaml"
+
+
+def trial_counts(optuna_study) -> dict:
+    """Trials per state (lower-case names) and ``total`` of an optuna study."""
+    counts: dict = {}
+    for t in optuna_study.get_trials(deepcopy=False):
+        counts[t.state.name.lower()] = counts.get(t.state.name.lower(), 0) + 1
+    counts["total"] = sum(counts.values())
+    return counts
+
+
+def worker_registry(optuna_study) -> list[dict]:
+    """The workers that worked on the study (as the storage records them now), or []."""
+    from .storage import WORKER_KEY, study_id, study_storage
+
+    attrs = study_storage(optuna_study).get_study_system_attrs(study_id(optuna_study))
+    recs = sorted((int(k[len(WORKER_KEY):]), v) for k, v in attrs.items() if k.startswith(WORKER_KEY))
+    return [{f: rec.get(f, k if f == "index" else None) for f in WORKER_FIELDS} for k, rec in recs]
+
+
+def recommended_pneumatics(study, problem, design):
+    """(table, profiles) of :func:`exodesign.pneumatics.design_pneumatics` for ``design`` on the
+    searched wearers of every assisted gait and, in the table (``wearers`` = ``held_out``), the
+    held-out ones, with the study's supply and bottle."""
+    import pandas as pd
+
+    from ..pneumatics import design_pneumatics, table_options
+
+    kw = table_options(study.assistance)
+    gaitsets = {g: gd.gaitset for g, gd in problem.gaits.items()}
+    table, profiles = design_pneumatics(design, gaitsets, problem.asked, **kw)
+    table.insert(1, "wearers", "searched")
+    held = {g: gs for g, gs in problem.holdout.items() if g in problem.asked}
+    if held:
+        hold, _ = design_pneumatics(design, held, {g: problem.asked_of(g, gs) for g, gs in held.items()}, **kw)
+        hold.insert(1, "wearers", "held_out")
+        table = pd.concat([table, hold], ignore_index=True)
+    return table, profiles
+
+
+def figure_gaitsets(problem) -> dict:
+    """The searched wearers of each gait, at most ``FIGURE_SUBJECTS`` of them (evenly spaced)."""
+    out = {}
+    for g, gd in problem.gaits.items():
+        gs = gd.gaitset
+        if gs.n_subjects > FIGURE_SUBJECTS:
+            pick = np.linspace(0, gs.n_subjects - 1, FIGURE_SUBJECTS).round().astype(int)
+            gs = gs.select(subject_ids=[gs.subject_ids[i] for i in np.unique(pick)])
+        out[g] = gs
+    return out
+
+
+def analyse_run(study, problem, optuna_study, figures: bool = True) -> RunAnalysis:
+    """The analysis behind a run folder: Pareto sets, the exported designs and their reproduction
+    check, polishing, the size chart, the one recommended design and its verdict (fit, margins,
+    tolerances), pneumatics and hypervolume — computed from the stored trials, no file written.
+    ``figures``: also evaluate the design the figures show (``RunAnalysis.figure_design``)."""
+    import warnings as _warnings
+    from dataclasses import replace
+
+    import pandas as pd
+
+    from ..evaluation import reevaluate_extremes
+    from ..geometry import MUSCLE_NAMES
+    from . import pareto as P
+
+    space = problem.space
+    warn: list[str] = []
+    table = P.trials_table(optuna_study, problem)
+    sets = P.pareto_sets(table, problem.objective_names)
+    any_feasible = bool(table["feasible"].any()) if len(table) else False
+    least = P.least_infeasible(table, N_LEAST_INFEASIBLE) if not any_feasible else P.least_infeasible(table.iloc[:0])
+
+    # every exported trial, evaluated once with the problem
+    exported = sorted({int(n) for s in sets.values() for n in s.trials["number"]} | {int(n) for n in least["number"]})
+    ex_rows = table.set_index("number").loc[exported].reset_index() if exported else table.iloc[:0]
+    X, SI = P.design_inputs(ex_rows, space)
+    ev = problem.evaluate(X, SI) if len(ex_rows) else None
+    row_of = {n: i for i, n in enumerate(exported)}
+    limits = None
+    if ev is not None:
+        F_stored = P.objective_matrix(ex_rows, problem.objective_names)
+        if not np.allclose(ev.F, F_stored, rtol=1e-9, atol=1e-12, equal_nan=True):
+            bad = np.abs(ev.F - F_stored).max()
+            warn.append(f"the stored objectives of {int((~np.isclose(ev.F, F_stored, rtol=1e-9, atol=1e-12)).any(axis=1).sum())} "
+                        f"exported trials differ from a re-evaluation with this study (max |Δ| {bad:.3g}): "
+                        "was the study or the population changed after the run?")
+        par = problem.size_parameters(ev.sizes)     # McKibben limits [E, 6]: margin = limit − the worst wearer's value
+        limits = (par["max_contraction"], par["max_stretch"])
+
+    # the exported designs, each as its file gives it back, and their reproduction check
+    designs: dict = {}
+    first_design: dict = {}
+    members = [(name, s.trials) for name, s in sets.items()] + [("least_infeasible", least)]
+    for set_name, rows in members:
+        for n in rows["number"]:
+            n = int(n)
+            i = row_of[n]
+            assert ev is not None  # every member is exported, and the exported trials are evaluated
+            stem = f"{set_name}_{n}"
+            d = problem.design(X, SI, index=i, name=f"{study.name}-{stem}")
+            objs = ", ".join(f"{o} {P.objective_with_unit(o, P.STORED_SIGN[o] * ev.F[i, j])}"
+                             for j, o in enumerate(problem.objective_names))
+            label = ("Pareto set " + set_name) if set_name != "least_infeasible" else "least infeasible (NOT feasible)"
+            d = replace(d, description=f"exodesign optimize, study {study.name}: trial {n}, {label}; {objs}")
+            designs[(set_name, n)] = _read_back(d, design_file_name(set_name, n))
+            first_design.setdefault(n, (design_file_name(set_name, n), designs[(set_name, n)]))
+    gaitsets = {g: gd.gaitset for g, gd in problem.gaits.items()}
+    check_rows = []
+    for n, (fname, loaded) in first_design.items():
+        i = row_of[n]
+        assert ev is not None  # every member is exported, and the exported trials are evaluated
+        kmax, smax = reevaluate_extremes(loaded, gaitsets)
+        dk = np.abs(kmax - ev.max_contraction[i])
+        ds = np.abs(smax - ev.max_stretch[i])
+        row = {"number": n, "design_file": fname, "max_abs_diff": float(max(dk.max(), ds.max())),
+               "reproduces": bool(max(dk.max(), ds.max()) <= REPRODUCTION_TOL)}
+        for m, name in enumerate(MUSCLE_NAMES):
+            row[f"max_contraction.{name}.problem"] = float(ev.max_contraction[i, m])
+            row[f"max_contraction.{name}.design"] = float(kmax[m])
+            row[f"max_stretch.{name}.problem"] = float(ev.max_stretch[i, m])
+            row[f"max_stretch.{name}.design"] = float(smax[m])
+        check_rows.append(row)
+    check = pd.DataFrame(check_rows)
+    n_bad = int((~check["reproduces"]).sum()) if len(check) else 0
+    if n_bad:
+        msg = (f"{n_bad} of {len(check)} exported design files do NOT reproduce the optimizer's worst "
+               f"contraction/stretch (max |Δ| {check['max_abs_diff'].max():.3g} > {REPRODUCTION_TOL:g})")
+        if study.design_space.tendon == "per_subject":
+            msg += ("; expected with design_space.tendon = per_subject: a design file has one tendon rule for "
+                    "every wearer, not the LP's tendon per subject")
+        warn.append(msg)
+        _warnings.warn(msg, RuntimeWarning, stacklevel=2)
+
+    # polishing with scipy (optional)
+    both = sets["both"]
+    polished: list = []
+    polished_designs: dict = {}
+    polished_x: dict = {}
+    if study.optimizer.polish != "none" and both.knee is not None:
+        from .polish import polish as _polish
+
+        todo = [both.knee_trial] if study.optimizer.polish == "recommended" else [int(n) for n in both.trials["number"]]
+        for n in todo:
+            i = row_of[n]
+            p = _polish(problem, X[i], None if SI is None else SI[i], max_evaluations=study.optimizer.polish_evaluations)
+            stem = f"polished_{n}"
+            d = problem.design(p.x[None, :], None if SI is None else SI[i:i + 1], index=0, name=f"{study.name}-{stem}")
+            d = replace(d, description=f"exodesign optimize, study {study.name}: trial {n} polished with scipy COBYLA")
+            polished_designs[n] = d
+            feasible = bool(p.feasible)          # polish keeps only points that meet every constraint
+            polished_x[n] = (p.x, feasible and p.dominates)
+            polished.append({"trial": n, "design_file": f"designs/{stem}.yaml", "evaluations": p.evaluations,
+                             "dominates_start": p.dominates, "feasible": feasible,
+                             **{f"{o}.start": float(P.STORED_SIGN[o] * p.F0[j]) for j, o in enumerate(problem.objective_names)},
+                             **{f"{o}.polished": float(P.STORED_SIGN[o] * p.F[j]) for j, o in enumerate(problem.objective_names)}})
+
+    # the size chart and the one recommended design
+    candidates, cand_X, cand_SI = [], [], []
+    if both.knee is not None:
+        # the knee point first, then the other members by their distance from it (normalised objectives)
+        Fb = P.normalise_front(both.F)
+        dist = np.linalg.norm(Fb - Fb[both.knee][None, :], axis=1)
+        numbers = [int(n) for n in both.trials["number"]]
+        order = [numbers[k] for k in np.argsort(dist, kind="stable")][:MAX_CHART_CANDIDATES]
+        kx = polished_x.get(both.knee_trial)
+        if kx is not None and kx[1]:
+            i = row_of[both.knee_trial]
+            candidates.append({"name": f"polished trial {both.knee_trial}", "trial": both.knee_trial, "polished": True})
+            cand_X.append(kx[0])
+            cand_SI.append(None if SI is None else SI[i])
+        for n in order:
+            i = row_of[n]
+            candidates.append({"name": f"trial {n}", "trial": n, "polished": False})
+            cand_X.append(X[i])
+            cand_SI.append(None if SI is None else SI[i])
+    chart = None
+    if candidates:
+        from ..sizes import size_chart
+
+        CX = np.array(cand_X)
+        CSI = None if SI is None else np.array(cand_SI)
+        # the first candidate as sized on the searched wearers: the answer when no size serves the reference height
+        candidates[0]["design"] = problem.design(CX[:1], None if CSI is None else CSI[:1], index=0,
+                                                 name=f"{study.name}-recommended")
+        chart = size_chart(problem, CX, size_index=CSI, names=[c["name"] for c in candidates], prefer="order")
+    rec, answer = None, None
+    if candidates:
+        knee_reason = both.knee_reason + (" (polished with COBYLA: feasible and dominating its start)"
+                                          if candidates[0]["polished"] else "")
+        answer = recommend(chart, candidates, problem.space.base.reference_height, knee_reason)
+        assert answer is not None  # recommend answers whenever there are candidates
+        rec_design = replace(answer.design, name=f"{study.name}-recommended",
+                             description=f"exodesign optimize, study {study.name}: the recommended design — "
+                                         f"{answer.reason}")
+        rec = {"set": "both", "trial": answer.trial, "polished": answer.polished, "reason": answer.reason,
+               "design_file": "designs/recommended.yaml", "geometry": answer.candidate_name,
+               "trial_design_file": design_file_name("both", answer.trial), "feasible": True,
+               "size": answer.size_number,
+               "height_range_m": None if answer.height_range_m is None else list(answer.height_range_m)}
+        answer = replace(answer, design=_read_back(rec_design, "designs/recommended.yaml"))
+    elif len(least):
+        n = int(least["number"].iloc[0])
+        rec = {"set": "least_infeasible", "trial": n, "design_file": design_file_name("least_infeasible", n),
+               "reason": "nothing is feasible: the trial with the smallest total constraint violation",
+               "feasible": False}
+    v = None
+    if answer is not None:
+        pareto = {n: d for (set_name, n), d in sorted(designs.items()) if set_name != "least_infeasible"}
+        v = verdict(problem, answer, pareto)
+        v["answer"] = answer
+    diagnosis = None
+    if not any_feasible and len(least):
+        i = row_of[int(least["number"].iloc[0])]
+        diagnosis = margin_diagnosis(problem, X[i], None if SI is None else SI[i])
+
+    # pressures, air and valves of the recommended design
+    pneu = None
+    if study.assistance is not None and problem.asked and answer is not None:
+        pneu = recommended_pneumatics(study, problem, answer.design)
+
+    fig = None
+    if figures and rec is not None:
+        from ..evaluation import evaluate_design
+
+        shown = answer.design if answer is not None else designs[("least_infeasible", rec["trial"])]
+        fig = (shown, evaluate_design(shown, figure_gaitsets(problem)))
+
+    hv = {}
+    for name, s in sets.items():
+        ref = P.reference_point(s.objectives)
+        hv[name] = {
+            "objectives": list(s.objectives),
+            "reference_point": ref.tolist(),
+            "reference_point_by_objective": dict(zip(s.objectives, ref.tolist())),
+            "hypervolume": P.hypervolume(s.F, ref),
+            "n_points": len(s),
+            "n_points_better_than_reference": int((s.F < ref[None, :]).all(axis=1).sum()) if len(s) else 0,
+            "units": " × ".join(P.OBJECTIVE_UNITS[o] for o in s.objectives),
+            "form": "stored (minimised): torque_margin as −margin",
+        }
+    counts = trial_counts(optuna_study)
+    counts["feasible"] = int(table["feasible"].sum()) if len(table) else 0
+    return RunAnalysis(study=study, problem=problem, optuna_study_name=optuna_study.study_name, table=table,
+                       sets=sets, least=least, exported=exported, X=X, SI=SI, ev=ev, row_of=row_of, limits=limits,
+                       designs=designs, check=check, polished=polished, polished_designs=polished_designs,
+                       chart=chart, answer=answer, recommended=rec, verdict=v, diagnosis=diagnosis, pneumatics=pneu,
+                       figure_design=fig, hypervolume=hv, counts=counts, workers=worker_registry(optuna_study), warnings=warn)
+

@@ -5,17 +5,19 @@ A run folder is new, empty, or a run folder of the same study: then ``--resume``
 is refused: a run never deletes or replaces a file it did not write. Inside ``designs/`` and
 ``figures/``, which are replaced as whole folders, every file a run does not write is carried
 over into the new folder (:func:`is_run_design_file`, :func:`is_run_figure_file`, given to
-``report.output.atomic_directory`` as ``ours``).
+``report.output.atomic_directory`` as ``ours``). :class:`RunFolder` names and reads every file of
+a run folder.
 """
 from __future__ import annotations
 
-import json
 import re
 from pathlib import Path
 
 import yaml
 
 from ..errors import InputError
+from ..files import read_json, write_text
+from .storage import recorded_storage_url, shown_url, stored_url
 
 #: Files a run writes at the top of its folder (besides ``designs/`` and ``figures/``).
 RUN_FILES = ("study.journal", "study.journal.lock", "run.json", "study.resolved.yaml", "metadata.json",
@@ -78,8 +80,8 @@ def run_folder_study(run_dir: Path) -> str | None:
 def _json_key(path: Path, key: str) -> str | None:
     """``key`` of a JSON object file, or None (missing, unreadable or not an object)."""
     try:
-        value = json.loads(path.read_text()).get(key)
-    except (OSError, ValueError, AttributeError):
+        value = read_json(path, tolerant=True).get(key)
+    except OSError:
         return None
     return str(value) if value else None
 
@@ -119,8 +121,8 @@ def check_run_folder(run_dir, study_name: str, *, resume: bool = False, overwrit
 def recorded_mode_is_deterministic(run_dir) -> bool:
     """Whether the run recorded in ``run_dir/run.json`` ran in the deterministic mode."""
     try:
-        return bool(json.loads((Path(run_dir) / "run.json").read_text()).get("deterministic", False))
-    except (OSError, ValueError, AttributeError):
+        return bool(RunFolder(run_dir).run_record(tolerant=True).get("deterministic", False))
+    except OSError:
         return False
 
 
@@ -179,3 +181,208 @@ def check_sweep_folder(out, study_name: str, field: str = "--out") -> None:
     if owner and owner != study_name:
         raise InputError(str(out), field, f"holds a sweep of study {owner!r}, not {study_name!r}; choose "
                                               "another folder")
+
+
+def resolved_study_dict(study, study_dir=None) -> dict:
+    """The validated study with every default filled; a design-file ``base``, the user gait files
+    (``population.files[].paths``, ``grf``, ``moments``) and assistance ``tables`` made absolute."""
+    from ..presets import PRESETS
+
+    d = study.model_dump(mode="json")
+    d["storage"] = stored_url(d.get("storage"))          # never a password on disk
+    base = d["design_space"]["base"]
+    if base not in PRESETS and study_dir is not None and not Path(base).is_absolute():
+        d["design_space"]["base"] = str((Path(study_dir) / base).resolve())
+    if study_dir is None:
+        return d
+    absolute = lambda p: p if p is None or Path(p).is_absolute() else str((Path(study_dir) / p).resolve())  # noqa: E731
+    for f in (d.get("population") or {}).get("files") or []:
+        f["paths"] = [absolute(p) for p in f["paths"]]
+        f["grf"] = absolute(f.get("grf"))
+        if f.get("moments") is not None:
+            f["moments"] = [absolute(m) for m in f["moments"]]
+    a = d.get("assistance")
+    if a and a.get("tables"):
+        a["tables"] = {g: absolute(p) for g, p in a["tables"].items()}
+    return d
+
+
+def write_resolved_study(run_dir, study, study_path=None) -> str:
+    """Write ``study.resolved.yaml`` (atomically): the validated study, defaults filled, a design-file
+    ``base`` made absolute. Call it before a run starts so ``exodesign report`` can rebuild the
+    problem even if the run is killed before :func:`write_run_folder`. Returns the file name."""
+    study_dir = None if study_path is None else Path(study_path).resolve().parent
+    resolved = resolved_study_dict(study, study_dir)
+    Path(run_dir).mkdir(parents=True, exist_ok=True)
+    return write_text(Path(run_dir) / "study.resolved.yaml",
+                       "# the study as searched: validated, every default filled, paths absolute\n"
+                       + yaml.safe_dump(resolved, sort_keys=False, default_flow_style=None, width=100))
+
+
+def _first(d: dict, *keys):
+    for k in keys:
+        v = d.get(k)
+        if v is not None:
+            return v
+    return None
+
+
+#: Journal file names a run folder without a recorded storage URL may hold.
+JOURNAL_SUFFIXES = (".journal", ".log", ".jsonl")
+#: The file a sweep writes into each height's run folder: the height, population mode and mass rule.
+HEIGHT_MARKER = "sweep_height.json"
+
+
+class RunFolder:
+    """One run folder of ``exodesign optimize`` and every file in it, named and read here only.
+
+    ``run.json`` is the runner's record (storage URL, study name, sessions), ``metadata.json`` the
+    report's (the recommended design, counts, files), ``study.resolved.yaml`` the study as searched,
+    ``sweep_height.json`` a sweep height's marker. Readers return ``{}`` for a missing record and
+    raise a one-line ``InputError`` naming the file for a damaged one.
+    """
+
+    def __init__(self, path):
+        self.path = Path(path)
+
+    def __repr__(self) -> str:
+        return f"RunFolder({str(self.path)!r})"
+
+    # ---- names -----------------------------------------------------------------------------------
+    @property
+    def resolved_study_file(self) -> Path:
+        return self.path / "study.resolved.yaml"
+
+    @property
+    def metadata_file(self) -> Path:
+        return self.path / "metadata.json"
+
+    @property
+    def run_file(self) -> Path:
+        return self.path / "run.json"
+
+    @property
+    def designs_dir(self) -> Path:
+        return self.path / "designs"
+
+    def pareto_file(self, set_name: str) -> Path:
+        return self.path / f"pareto_{set_name}.csv"
+
+    # ---- records ---------------------------------------------------------------------------------
+    def metadata(self, tolerant: bool = False) -> dict:
+        """``metadata.json`` (``{}`` if missing)."""
+        return read_json(self.metadata_file, tolerant=tolerant)
+
+    def run_record(self, tolerant: bool = False) -> dict:
+        """``run.json`` (``{}`` if missing)."""
+        return read_json(self.run_file, tolerant=tolerant)
+
+    def height_marker(self, tolerant: bool = False) -> dict:
+        """``sweep_height.json`` of a sweep height (``{}`` for a plain run)."""
+        return read_json(self.path / HEIGHT_MARKER, tolerant=tolerant)
+
+    def record(self) -> dict:
+        """``metadata.json`` overlaid by ``run.json``'s non-null values (the runner's win)."""
+        return {**self.metadata(), **{k: v for k, v in self.run_record().items() if v is not None}}
+
+    def write_resolved_study(self, study, study_path=None) -> str:
+        return write_resolved_study(self.path, study, study_path)
+
+    def load_study(self):
+        """(study, study folder, study file) the run searched: ``study.resolved.yaml``, else the
+        study path its records name."""
+        from ..study import load_study
+
+        meta = self.record()
+        study_file = self.resolved_study_file
+        if not study_file.exists():
+            alt = _first(meta, "study_path", "study_file")
+            if alt is None:
+                raise InputError(str(study_file), None, "file not found (and no study path in metadata.json/run.json)")
+            study_file = Path(alt)
+        study, resolved_dir = load_study(study_file)
+        return study, Path(_first(meta, "study_dir") or resolved_dir), study_file
+
+    # ---- storage ---------------------------------------------------------------------------------
+    def storage_url(self) -> str | None:
+        """The storage URL the run's records name (None: the one journal file in the folder)."""
+        meta = self.record()
+        return recorded_storage_url(self.path, meta) or _first(meta, "storage")
+
+    def open_storage(self, storage_url=None):
+        """An optuna storage for the run: RDB URLs as they are (a relative SQLite path taken
+        relative to the folder if the file is there); ``journal:PATH``, ``file:PATH`` or a plain
+        path open a journal file (relative to the folder; a moved folder's journal moved with it);
+        no URL: the one journal file in the folder."""
+        run_dir = self.path
+        if storage_url is None:
+            storage_url = self.storage_url()
+        if storage_url is None:
+            found = sorted(p for p in run_dir.iterdir() if p.is_file() and p.suffix in JOURNAL_SUFFIXES
+                           and not p.name.startswith("."))
+            if len(found) != 1:
+                raise InputError(str(run_dir), "storage_url",
+                                 "no storage URL in metadata.json/run.json and not exactly one journal file in the folder")
+            storage_url = str(found[0])
+        url = str(storage_url)
+        if "://" in url and not url.startswith(("journal:", "file:")):
+            if url.startswith("sqlite:///") and not url.startswith("sqlite:////"):
+                rel = url[len("sqlite:///"):]
+                if not Path(rel).exists() and (run_dir / rel).exists():
+                    url = f"sqlite:///{(run_dir / rel).resolve()}"
+            return url
+        path = url
+        for pre in ("journal:", "file:"):
+            if path.startswith(pre):
+                path = path[len(pre):]
+                if path.startswith("//"):
+                    path = path[2:]
+        p = Path(path)
+        if not p.is_absolute():
+            p = p if p.exists() and not (run_dir / p).exists() else run_dir / p
+        if not p.is_file() and (run_dir / p.name).is_file():
+            p = run_dir / p.name
+        if not p.is_file():
+            raise InputError(str(p), "storage_url", "journal file not found")
+        from optuna.storages.journal import JournalFileBackend, JournalStorage
+
+        return JournalStorage(JournalFileBackend(str(p)))
+
+    def optuna_study(self, study_name: str | None = None):
+        """The run's optuna Study: the name its records give (or ``study_name``, or the only one)."""
+        import optuna
+
+        storage_url = self.storage_url()
+        storage = self.open_storage(storage_url)
+        try:
+            names = optuna.study.get_all_study_names(storage)
+        except Exception as e:  # noqa: BLE001 — unreachable server, missing password, missing driver
+            why = (str(e).strip().splitlines() or [type(e).__name__])[0][:200]
+            raise InputError(str(self.run_file), "storage_url",
+                             f"cannot open {shown_url(str(storage_url))} ({why}); the run folder records no password: "
+                             "give it in PGPASSWORD or a password file (~/.pgpass)") from None
+        runner, ours = self.run_record(), self.metadata()
+        for cand in (_first(runner, "optuna_study_name", "study_name"), _first(ours, "optuna_study_name"), study_name):
+            if cand in names:
+                return optuna.load_study(study_name=cand, storage=storage)
+        if len(names) != 1:
+            raise InputError(str(self.path), "optuna_study_name",
+                             f"cannot tell which optuna study to report (storage has {names})")
+        return optuna.load_study(study_name=names[0], storage=storage)
+
+    # ---- the recommended design ------------------------------------------------------------------
+    def recommended(self) -> dict:
+        """``metadata.json``'s ``recommended`` record of a feasible design (InputError naming the
+        field when the run has none)."""
+        meta = self.metadata()
+        rec = meta.get("recommended")
+        if not meta:
+            raise InputError(str(self.metadata_file), "recommended", "file not found: the run has no report yet "
+                             f"(write it with `exodesign report {self.path}`)")
+        if not rec:
+            raise InputError(str(self.metadata_file), "recommended", "no recommended design (the run stored no trial)")
+        if not rec.get("feasible"):
+            raise InputError(str(self.metadata_file), "recommended",
+                             "no feasible design: nothing is recommended; give a trial number (the report lists "
+                             "the least-infeasible ones)")
+        return rec

@@ -3,16 +3,16 @@ from __future__ import annotations
 
 import fnmatch
 import zlib
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import InputError
+from ..gait.population import resample_gaitset, with_duration
 from ..geometry import Design
 from ..presets import PRESETS, get_preset
 from ..study import Study
-from .problem import Problem, with_duration
+from .problem import Problem
 from .space import DesignSpaceMap
 
 
@@ -27,25 +27,6 @@ def base_design(study: Study, study_dir: Path, source: str = "<study>") -> Desig
         raise InputError(source, "design_space.base",
                          f"neither a preset ({', '.join(PRESETS)}) nor an existing design file: {base}")
     return Design.from_yaml(path)
-
-
-def _resample(gs, n: int, mean: float, sd: float, seed: int, gait_index: int):
-    """n subjects drawn with replacement from gs, each given a height from N(mean, sd) [m].
-
-    Joint angles and cycle durations stay the subject's own; segment lengths and attachments
-    follow the drawn height. Heights are clipped to 1.2–2.2 m.
-    """
-    rng = np.random.default_rng([seed, gait_index])
-    pick = rng.integers(0, gs.n_subjects, n)
-    heights = np.clip(rng.normal(mean, sd, n), 1.2, 2.2)
-    sub = gs.subjects.iloc[pick].reset_index(drop=True).copy()
-    sub["source_subject_id"] = sub["subject_id"]
-    sub["subject_id"] = [f"{gs.gait}-resampled-{i:05d}" for i in range(n)]
-    sub["height_m"] = heights
-    take = lambda a: np.asarray(a)[pick]  # noqa: E731
-    return replace(gs, subjects=sub, angles=take(gs.angles), angles_sd=take(gs.angles_sd), rates=take(gs.rates),
-                   duration_s=take(gs.duration_s), duration_source=take(gs.duration_source),
-                   n_cycles=take(gs.n_cycles), moments_per_kg=take(gs.moments_per_kg))
 
 
 def _user_gaitsets(spec, study_dir: Path, source: str) -> dict:
@@ -139,9 +120,10 @@ def select_gaits(study: Study, source: str = "<study>", study_dir=".") -> dict:
         gs = parts[0] if len(parts) == 1 else GaitSet.concat(*parts)
         if spec.resample is not None:
             r = spec.resample
-            gs = _resample(gs, r.n, r.height_mean_m, r.height_sd_m, r.seed, gi)
-        if study.gaits[g].duration_s is not None:
-            gs = with_duration(gs, study.gaits[g].duration_s)
+            gs = resample_gaitset(gs, r.n, r.height_mean_m, r.height_sd_m, r.seed, gi)
+        duration_s = study.gaits[g].duration_s
+        if duration_s is not None:
+            gs = with_duration(gs, duration_s)
         out[g] = gs
     return out
 
@@ -161,7 +143,7 @@ def holdout_split(gaits: dict, share: float, seed: int) -> tuple[dict, dict, lis
         col = "source_subject_id" if "source_subject_id" in sub else "subject_id"
         return sub[col].astype(str).to_numpy()
 
-    rows = {}
+    rows: dict[str, tuple[str, float]] = {}
     for g, gs in gaits.items():
         sub = gs.subjects
         ds = sub["dataset"].astype(str) if "dataset" in sub else np.full(len(sub), "own", dtype=object)

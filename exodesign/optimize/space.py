@@ -2,10 +2,12 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
-from ..geometry import MUSCLE_NAMES, Design, DesignBatch, muscle_segments
+from ..geometry import MUSCLE_NAMES, Design, muscle_segments
+from ..kinematics import DesignBatch
 from ..study import DesignSpace as DesignSpaceSpec
 
 #: Partner of each muscle in its antagonistic pair.
@@ -79,7 +81,7 @@ class DesignSpaceMap:
             if c == "along" and att.segment in ("thigh", "shank"):
                 # a thigh or shank point lies below the segment's proximal joint
                 lo_abs = max(lo_abs, 0.0)
-            followers = ()
+            followers: tuple[tuple[int, int, str, float], ...] = ()
             j = PARTNER[i]
             if spec.symmetry == "antagonist" and (j, k, c) in slots and i < j and k < len(base.muscles[j].points):
                 taken.add((j, k, c))
@@ -214,10 +216,10 @@ class DesignSpaceMap:
         for i, m in enumerate(muscles):
             pts = list(m.points)
             for k, p in enumerate(pts):
-                upd = {c: float(values[(i, k, c)]) for c in ("along", "offset") if (i, k, c) in values}
+                upd: dict[str, Any] = {c: float(values[(i, k, c)]) for c in ("along", "offset") if (i, k, c) in values}
                 if upd:
                     pts[k] = replace(p, **upd)
-            kw = {"origin": pts[0], "insertion": pts[-1], "via": tuple(pts[1:-1])}
+            kw: dict[str, Any] = {"origin": pts[0], "insertion": pts[-1], "via": tuple(pts[1:-1])}
             if sizes is not None:
                 s = get_size(str(sizes[i]))
                 kw.update(size=str(sizes[i]), diameter=float(s.diameter))

@@ -10,6 +10,7 @@ import numpy as np
 
 from ..anthropometry import segment_lengths
 from ..geometry import JOINTS, MUSCLE_NAMES
+from ..kinematics import design_tendon_lengths
 from ..reference import pose
 
 MUSCLE_COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b")
@@ -110,7 +111,7 @@ def stick_figure(design, height: float, angles, phases=(0.0, 0.15, 0.3, 0.45, 0.
     T = angles.shape[0]
     grid = np.linspace(0.0, 1.0, T) if phase_grid is None else np.asarray(phase_grid)
     seg = segment_lengths(height)
-    tendons = design.tendon_lengths(height)
+    tendons = design_tendon_lengths(design, height)
     spacing = 0.55 * height * 0.6
     fig, ax = plt.subplots(figsize=(1.6 * len(phases) + 1.5, 4.6), constrained_layout=True)
     for k, ph in enumerate(phases):

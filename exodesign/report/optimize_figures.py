@@ -9,32 +9,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from ..optimize.pareto import OBJECTIVE_COLUMNS, STORED_SIGN, objective_matrix, pareto_mask
-
-#: Display factor, axis label and table header of each objective.
-DISPLAY = {
-    "walking_velocity": (1.0, "peak muscle velocity, walking [m/s] (lower is better)", "walking v_max [m/s]"),
-    "running_velocity": (1.0, "peak muscle velocity, running [m/s] (lower is better)", "running v_max [m/s]"),
-    "volume": (1.0e6, "total muscle volume [cm³] (lower is better)", "volume [cm³]"),
-    "torque_margin": (1.0, "torque margin, capacity/required − 1 [-] (higher is better)", "torque margin [-]"),
-    "air_per_stride": (1.0e3, "free air per stride, worst wearer [NL] (lower is better)", "air per stride [NL]"),
-    "valve_conductance": (1.0e8, "valve conductance needed, C [dm³/(s·bar)] (lower is better)",
-                          "valve C [dm³/(s·bar)]"),
-    "assistance_error": (1.0, "assistance error, 1 − share delivered [-] (lower is better)", "assistance error [-]"),
-}
-
-
-def objective_text(name: str, v: float) -> str:
-    """An objective's value (natural sign, stored units) as a table cell in display units."""
-    if v is None or not np.isfinite(v):
-        return "–"
-    if name == "volume":
-        return f"{v * DISPLAY[name][0]:.1f}"
-    if name in ("air_per_stride", "valve_conductance"):
-        return f"{v * DISPLAY[name][0]:.3f}"
-    if name.endswith("_velocity") or name == "assistance_error":
-        return f"{v:.4f}"
-    return f"{v:+.3f}"
-
+from .markdown import DISPLAY
 
 def display_values(table, name: str) -> np.ndarray:
     """An objective's column of a trials table in display units (natural sign)."""

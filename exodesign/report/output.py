@@ -95,7 +95,7 @@ def atomic_directory(out, overwrite: bool = False, ours=None):
 def package_versions(names=("exodesign", "numpy", "scipy", "pandas", "numba", "matplotlib", "optuna",
                             "cvxpy", "pydantic", "pyarrow")) -> dict:
     """Installed versions of the packages a result depends on."""
-    out = {"python": sys.version.split()[0], "platform": platform.platform()}
+    out: dict[str, str | None] = {"python": sys.version.split()[0], "platform": platform.platform()}
     for n in names:
         try:
             out[n] = metadata.version(n)

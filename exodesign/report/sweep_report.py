@@ -1,9 +1,8 @@
 """The sweep folder (``exodesign sweep``): tables, figures against height, size charts, ``sweep.md``.
 
 :func:`write_sweep_folder` writes what :func:`exodesign.sweep.run_sweep` computed (every file
-atomically; ``figures/`` and ``designs/`` swapped as whole folders). :func:`size_chart_markdown`
-renders a :class:`exodesign.sizes.SizeChart` as a report section (also used by the optimize
-report). Files and columns: ``docs/sweep_sizes.md``.
+atomically; ``figures/`` and ``designs/`` swapped as whole folders); the size charts come from
+:mod:`exodesign.report.size_chart`. Files and columns: ``docs/sweep_sizes.md``.
 """
 from __future__ import annotations
 
@@ -14,117 +13,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from ..files import write_csv, write_json, write_text
 from ..geometry import MUSCLE_NAMES
 from ..optimize import pareto as P
-from .optimize_report import _g, _mm, _pct, _save_fig, _table, _write_csv, _write_json, _write_text
-from .optimize_figures import DISPLAY, objective_text
+from .markdown import DISPLAY, fmt_mm, fmt_num, fmt_pct, md_table, objective_text, save_fig
 from .output import atomic_directory, package_versions
+from .size_chart import SHORT, fmt_cm, short_list, size_chart_markdown
 
-SHORT = {"gluteus_maximus": "glut", "iliopsoas": "ilio", "hamstring": "ham", "quadriceps": "quad",
-         "gastrocnemius": "gast", "tibialis_anterior": "tib"}
 COLORS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b"]
-TENDON_TEXT = {"standing": "adjustable: each wearer's tendons set standing (one ε0 per muscle per size)",
-               "per_subject": "adjustable: any tendon per wearer",
-               "shared": "fixed: one tendon length per muscle for every wearer of the size"}
-
-
-def _cm(h) -> str:
-    return "–" if h is None else f"{100 * float(h):g}"
-
-
-# ---- the size chart as markdown ----------------------------------------------------------------------
-def size_chart_markdown(chart, title: str = "Size chart", level: int = 2, design_files: dict | None = None) -> str:
-    """A report section for a SizeChart: sizes, their height ranges, rest lengths, what binds at
-    each boundary, and how it was computed. ``design_files``: size number → file name to cite."""
-    h = "#" * level
-    grid = chart.heights_m
-    s = f"{h} {title}\n\n"
-    if not len(grid):
-        return s + "No grid height has subjects of every gait: nothing to chart.\n\n"
-    step = np.diff(grid)
-    step_txt = f"every {100 * step[0]:g} cm" if len(step) and np.allclose(step, step[0]) else "on the given grid"
-    s += (f"Heights {_cm(grid[0])}–{_cm(grid[-1])} cm {step_txt} ({len(grid)} heights; population "
-          f"{'rescaled to each height' if chart.mode == 'rescale' else 'binned by height'}, body mass "
-          f"{'kept' if chart.mass == 'keep' else 'at constant BMI'}); tendons **{chart.tendon}** — "
-          f"{TENDON_TEXT.get(chart.tendon, chart.tendon)}, within {_mm(chart.tendon_range_m[0], 0)}–"
-          f"{_mm(chart.tendon_range_m[1], 0)} mm; {len(chart.candidate_names)} candidate geometries.\n\n")
-    if chart.skipped_m:
-        s += f"Not charted (no subject of some gait in the bin): {', '.join(_cm(v) for v in chart.skipped_m)} cm.\n\n"
-    if not chart.sizes:
-        s += "**No candidate geometry is feasible at any grid height.**\n\n"
-    else:
-        s += (f"**{chart.n_sizes} size{'s' if chart.n_sizes != 1 else ''}** cover"
-              f"{'s' if chart.n_sizes == 1 else ''} "
-              + ("every grid height" if not chart.uncovered_m else
-                 f"the grid except {', '.join(_cm(v) for v in chart.uncovered_m)} cm (no candidate serves them)")
-              + ".\n\n")
-        rows = []
-        for z in chart.sizes:
-            rng = f"{_cm(z.height_range_m[0])}–{_cm(z.height_range_m[1])}"
-            if z.sized_on_m and tuple(z.sized_on_m) != tuple(z.height_range_m):
-                rng += f" (lengths sized for {_cm(z.sized_on_m[0])}–{_cm(z.sized_on_m[1])})"
-            rows.append([z.number, rng, z.candidate_name,
-                         " / ".join(_mm(v, 0) for v in z.rest_length),
-                         (" / ".join(f"{100 * v:+.1f}" for v in z.standing_length_change) if z.standing_length_change is not None
-                          else (" / ".join(_mm(v, 0) for v in z.shared_tendon) if z.shared_tendon is not None else "per wearer")),
-                         " / ".join(f"{_mm(a, 0)}–{_mm(b, 0)}" for a, b in z.tendon_range_m),
-                         ", ".join(f"{o.split('_')[0] if o.endswith('_velocity') else o} "
-                                   f"{(v * 1e6 if o == 'volume' else v):.3g}{' cm³' if o == 'volume' else (' m/s' if o.endswith('_velocity') else '')}"
-                                   for o, v in z.objectives.items()),
-                         (f"{_cm(z.upper.height_m)}: " + (_short_list(list(z.upper.fails)) if z.upper.fails else "a sub-range")
-                          if z.upper.height_m is not None else "end of the grid")])
-        s += _table(["size", "heights [cm]", "geometry", "rest lengths [mm] (" + "/".join(SHORT[m] for m in MUSCLE_NAMES) + ")",
-                     "ε0 [%]" if chart.tendon == "standing" else ("tendon [mm]" if chart.tendon == "shared" else "tendon"),
-                     "tendon range over wearers [mm]", "worst over the wearers it was sized for", "fails one step above"], rows) + "\n"
-        s += "What binds at each boundary (the size's geometry re-sized for its range plus one grid step):\n\n"
-        if all(z.upper.height_m is None and z.lower.height_m is None for z in chart.sizes):
-            s += "- no boundary inside the grid: the size serves every grid height.\n"
-        for z in chart.sizes:
-            if z.upper.height_m is not None:
-                s += f"- size {z.number} → {_cm(z.upper.height_m)} cm: {z.upper.detail or 'only a sub-range fails'}\n"
-            if z.lower.height_m is not None:
-                s += (f"- size {z.number} → {_cm(z.lower.height_m)} cm (one step below): "
-                      + (z.lower.detail or "feasible with this geometry too") + "\n")
-        s += "\n"
-        if design_files:
-            s += "Design files (rest lengths, ε0 or tendon, attachments): " + ", ".join(
-                f"size {k} `{v}`" for k, v in design_files.items()) + ".\n\n"
-    reach = _reach_table(chart)
-    if reach is not None:
-        s += "How far one size of each geometry reaches (longest first):\n\n" + reach + "\n"
-    s += ("Method: the study's problem is evaluated on the union of the wearers of every interval of grid heights "
-          "h_i…h_j (the sizing LP gives one rest length and one ε0 or shared tendon per muscle for all of them; the "
-          "moment-arm and torque constraints must hold with those lengths). A geometry serves an interval with one "
-          "size if some feasible interval contains it (its lengths then serve every wearer of the smaller one). The "
-          "fewest sizes are a minimum cover of the grid by such intervals, found greedily — optimal, and equal to "
-          "the exhaustive minimum over the feasible intervals (`docs/sweep_sizes.md`). Heights between two grid "
-          "points are not checked: refine the grid to place a changeover more precisely.\n\n")
-    return s
-
-
-def _reach_table(chart, limit: int = 12) -> str | None:
-    """Per candidate: the longest height range one size of it serves, and how many grid heights it
-    can serve (longest first)."""
-    from ..sizes import reach
-
-    if not chart.candidate_names or not len(chart.heights_m):
-        return None
-    R = reach(chart.feasible)
-    n = len(chart.heights_m)
-    span = np.where(R >= 0, R - np.arange(n)[None, :] + 1, 0)           # [G, n] heights from each start
-    best_start = span.argmax(axis=1)
-    best = span.max(axis=1)
-    alone = chart.feasible.diagonal(axis1=1, axis2=2).sum(axis=1)
-    order = np.lexsort((np.arange(len(best)), -alone, -best))[:limit]
-    rows = []
-    for g in order:
-        i = int(best_start[g])
-        rows.append([chart.candidate_names[g],
-                     "–" if best[g] == 0 else f"{_cm(chart.heights_m[i])}–{_cm(chart.heights_m[R[g, i]])}",
-                     "–" if R[g, 0] < 0 else f"{_cm(chart.heights_m[0])}–{_cm(chart.heights_m[R[g, 0]])}", int(alone[g])])
-    more = f"\n({len(R) - limit} more candidates not shown.)\n" if len(R) > limit else ""
-    return _table(["geometry", "longest range of one size [cm]", "one size from the lowest height [cm]",
-                   "grid heights it can serve"], rows) + more
 
 
 # ---- figures -------------------------------------------------------------------------------------------
@@ -298,7 +194,7 @@ def fig_fixed(check, info):
     axes[0, 0].legend(fontsize=7)
     rng = info.get("feasible_range_m")
     fig.suptitle(f"fixed design across heights — {check.design_name}: feasible "
-                 + (f"{_cm(rng[0])}–{_cm(rng[1])} cm" if rng else "nowhere") + " (red: infeasible)", fontsize=10)
+                 + (f"{fmt_cm(rng[0])}–{fmt_cm(rng[1])} cm" if rng else "nowhere") + " (red: infeasible)", fontsize=10)
     return fig
 
 
@@ -331,17 +227,17 @@ def write_sweep_folder(result, *, figures: bool = True, t_start: float | None = 
     problem = result.problem
     study = result.study
     files = []
-    files.append(_write_csv(out / "sweep.csv", result.table))
-    files.append(_write_csv(out / "sweep_pareto.csv", result.pareto))
+    files.append(write_csv(out / "sweep.csv", result.table))
+    files.append(write_csv(out / "sweep_pareto.csv", result.pareto))
     check, info = result.fixed, result.fixed_info
     if check is not None:
-        files.append(_write_csv(out / "fixed_design.csv", check.table()))
+        files.append(write_csv(out / "fixed_design.csv", check.table()))
         result.fixed_design.to_yaml(out / "fixed_design.yaml")
         files.append("fixed_design.yaml")
-    design_files = {}
+    design_files: dict[str, dict[int, str]] = {}
     with atomic_directory(out / "designs", overwrite=True, ours=lambda name: False) as tmp:
         for rule, ch in result.charts.items():
-            files.append(_write_csv(out / f"sizes_{rule}.csv", ch.table()))
+            files.append(write_csv(out / f"sizes_{rule}.csv", ch.table()))
             design_files[rule] = {}
             for z in ch.sizes:
                 if z.design is not None:
@@ -365,7 +261,7 @@ def write_sweep_folder(result, *, figures: bool = True, t_start: float | None = 
             if result.charts:
                 todo.append(("size_charts", lambda: fig_sizes(result.charts)))
             for stem, make in todo:
-                fig_files += _save_fig(make(), tmp, stem)
+                fig_files += save_fig(make(), tmp, stem)
     files += fig_files
     wall = None if t_start is None else time.perf_counter() - t_start
     summary = {
@@ -401,8 +297,8 @@ def write_sweep_folder(result, *, figures: bool = True, t_start: float | None = 
     }
     files += ["sweep.md", "sweep.json"]
     summary["files"] = files
-    _write_text(out / "sweep.md", sweep_markdown(result, summary, fig_files, design_files))
-    _write_json(out / "sweep.json", summary)
+    write_text(out / "sweep.md", sweep_markdown(result, summary, fig_files, design_files))
+    write_json(out / "sweep.json", summary)
     return summary
 
 
@@ -410,7 +306,7 @@ def sweep_markdown(result, summary, fig_files, design_files) -> str:
     study, problem = result.study, result.problem
     grid = result.heights_m
     s = f"# exodesign sweep — {study.name}\n\n"
-    s += (f"Heights {', '.join(_cm(h) for h in grid)} cm; population "
+    s += (f"Heights {', '.join(fmt_cm(h) for h in grid)} cm; population "
           + ("**rescaled**: every subject of the study's population given each height (joint angles, cycle "
              "durations and body mass " + ("kept" if result.mass == "keep" else "at constant BMI")
              + "; segment lengths and attachments follow the height)" if result.mode == "rescale" else
@@ -432,22 +328,22 @@ def sweep_markdown(result, summary, fig_files, design_files) -> str:
     for r in result.runs:
         row = r.row
         if r.status == "skipped":
-            rows.append([_cm(r.height_m), "skipped", r.note] + ["–"] * (4 + len(objs)))
+            rows.append([fmt_cm(r.height_m), "skipped", r.note] + ["–"] * (4 + len(objs)))
             continue
         obj_cells = []
         for o in objs:
             v = row.get(P.OBJECTIVE_COLUMNS[o])
             obj_cells.append("–" if v is None else objective_text(o, v))
         rec = row.get("recommended_trial")
-        rows.append([_cm(r.height_m), r.status, ", ".join(f"{g} {n}" for g, n in r.n_subjects.items()),
+        rows.append([fmt_cm(r.height_m), r.status, ", ".join(f"{g} {n}" for g, n in r.n_subjects.items()),
                      f"{r.n_feasible} / {r.n_trials}", " / ".join(str(r.pareto_sizes.get(k, 0)) for k in r.pareto_sizes),
-                     _g(row.get("hypervolume"), 5),
+                     fmt_num(row.get("hypervolume"), 5),
                      f"[{rec}]({r.label}/report.md)" if rec is not None and row.get("recommended_feasible") else "none"]
                     + obj_cells)
     head = (["height [cm]", "run", "subjects", "feasible / trials", "Pareto " + "/".join(result.runs[0].pareto_sizes or ["both"]),
              "hypervolume (both)", "recommended trial"]
             + [DISPLAY[o][2] for o in objs])
-    s += _table(head, rows) + "\n"
+    s += md_table(head, rows) + "\n"
     s += ("Recommended = knee point of the height's `both` Pareto set (each run folder's `report.md`). Its muscles "
           "(`sweep.csv` has every column):\n\n")
     rows = []
@@ -455,17 +351,17 @@ def sweep_markdown(result, summary, fig_files, design_files) -> str:
         if not r.row.get("recommended_feasible"):
             continue
         row = r.row
-        cells = [_cm(r.height_m)]
-        for key, f in (("rest_length_m", lambda v: _mm(v, 0)),
+        cells = [fmt_cm(r.height_m)]
+        for key, f in (("rest_length_m", lambda v: fmt_mm(v, 0)),
                        ("standing_length_change", lambda v: f"{100 * v:+.1f}"),
                        ("max_contraction", lambda v: f"{100 * v:.1f}"), ("max_stretch", lambda v: f"{100 * v:.1f}")):
             vals = [row.get(f"{key}.{m}") for m in MUSCLE_NAMES]
             cells.append("–" if any(v is None for v in vals) else " / ".join(f(v) for v in vals))
         tl = [(row.get(f"tendon_min_m.{m}"), row.get(f"tendon_max_m.{m}")) for m in MUSCLE_NAMES]
-        cells.append(" / ".join(_mm(a, 0) if abs(b - a) < 5e-4 else f"{_mm(a, 0)}–{_mm(b, 0)}" for a, b in tl))
+        cells.append(" / ".join(fmt_mm(a, 0) if abs(b - a) < 5e-4 else f"{fmt_mm(a, 0)}–{fmt_mm(b, 0)}" for a, b in tl))
         rows.append(cells)
     order = "/".join(SHORT[m] for m in MUSCLE_NAMES)
-    s += _table(["height [cm]", f"rest length [mm] ({order})", "ε0 [%]", "max contraction [%]", "max stretch [%]",
+    s += md_table(["height [cm]", f"rest length [mm] ({order})", "ε0 [%]", "max contraction [%]", "max stretch [%]",
                  "tendon [mm]"], rows) + "\n"
 
     s += "## One design across heights (rest lengths fixed)\n\n"
@@ -474,16 +370,16 @@ def sweep_markdown(result, summary, fig_files, design_files) -> str:
         s += (f"Design: {info['label']} (`fixed_design.yaml`; tendons **{info['tendon']}**"
               + (": each wearer's tendon set standing with the design's ε0" if info["tendon"] == "standing" else
                  ": the same tendon for every wearer") + "). Its rest lengths are NOT re-sized: at each height "
-              f"({_cm(check.heights_m[0])}–{_cm(check.heights_m[-1])} cm, {len(check.heights_m)} heights) the "
+              f"({fmt_cm(check.heights_m[0])}–{fmt_cm(check.heights_m[-1])} cm, {len(check.heights_m)} heights) the "
               "wearers' worst contraction and stretch are checked against the limits, the tendons against "
-              f"{_mm(check.tendon_bounds_m[0], 0)}–{_mm(check.tendon_bounds_m[1], 0)} mm, the moment arms and the "
+              f"{fmt_mm(check.tendon_bounds_m[0], 0)}–{fmt_mm(check.tendon_bounds_m[1], 0)} mm, the moment arms and the "
               "torque requirements (`fixed_design.csv`).\n\n")
         rng = info.get("feasible_range_m")
         if rng is None:
-            s += (f"**Feasible at no height.** Least violated at {_cm(info.get('least_violated_m'))} cm: "
+            s += (f"**Feasible at no height.** Least violated at {fmt_cm(info.get('least_violated_m'))} cm: "
                   + ", ".join(f"`{c}`" for c in info.get("least_violated_fails", [])) + ".\n\n")
         else:
-            s += f"**Feasible from {_cm(rng[0])} to {_cm(rng[1])} cm**"
+            s += f"**Feasible from {fmt_cm(rng[0])} to {fmt_cm(rng[1])} cm**"
             s += f" ({info['n_feasible']} of {info['n_heights']} heights feasible in all).\n\n"
             for side, word in (("fails_below", "below"), ("fails_above", "above")):
                 f = info.get(side)
@@ -492,7 +388,7 @@ def sweep_markdown(result, summary, fig_files, design_files) -> str:
                 else:
                     k = int(np.argmin(np.abs(check.heights_m - f["height_m"])))
                     more = len(f["fails"]) - 4
-                    s += (f"- {word}: first fails at **{_cm(f['height_m'])} cm** — "
+                    s += (f"- {word}: first fails at **{fmt_cm(f['height_m'])} cm** — "
                           + ", ".join(f"`{c}` ({_fixed_value(check, k, c)})" for c in f["fails"][:4])
                           + (f" and {more} more (worst first)" if more > 0 else "") + "\n")
             s += "\n"
@@ -500,12 +396,12 @@ def sweep_markdown(result, summary, fig_files, design_files) -> str:
         for k, h in enumerate(check.heights_m):
             if not np.any(np.isclose(h, grid)):
                 continue
-            rows.append([_cm(h), "yes" if check.feasible[k] else "**no**",
+            rows.append([fmt_cm(h), "yes" if check.feasible[k] else "**no**",
                          " / ".join(f"{100 * v:.1f}" for v in check.max_contraction[k]),
                          " / ".join(f"{100 * v:.1f}" for v in check.max_stretch[k]),
-                         " / ".join(f"{_mm(a, 0)}" for a in check.tendon_min[k]),
-                         _short_list(check.failing(k))])
-        s += _table(["height [cm]", "feasible", f"max contraction [%] ({order})", "max stretch [%]",
+                         " / ".join(f"{fmt_mm(a, 0)}" for a in check.tendon_min[k]),
+                         short_list(check.failing(k))])
+        s += md_table(["height [cm]", "feasible", f"max contraction [%] ({order})", "max stretch [%]",
                      "shortest tendon [mm]", "fails"], rows) + "\n"
 
     for rule, ch in result.charts.items():
@@ -523,12 +419,6 @@ def sweep_markdown(result, summary, fig_files, design_files) -> str:
     return s
 
 
-def _short_list(names, n: int = 3) -> str:
-    if not names:
-        return "–"
-    return ", ".join(f"`{c}`" for c in names[:n]) + (f" +{len(names) - n} more" if len(names) > n else "")
-
-
 def _fixed_value(check, k, c) -> str:
     q = check.constraint_names.index(c)
     fam, _, name = c.partition(".")
@@ -536,11 +426,11 @@ def _fixed_value(check, k, c) -> str:
     if fam in ("contraction", "stretch"):
         m = MUSCLE_NAMES.index(name)
         lim = (check.contraction_limit if fam == "contraction" else check.stretch_limit)[m]
-        return f"{_pct(v + lim)} > {_pct(lim, 0)}"
+        return f"{fmt_pct(v + lim)} > {fmt_pct(lim, 0)}"
     if fam == "tendon_min":
-        return f"shortest tendon {_mm(check.tendon_bounds_m[0] - v)} mm < {_mm(check.tendon_bounds_m[0], 0)} mm"
+        return f"shortest tendon {fmt_mm(check.tendon_bounds_m[0] - v)} mm < {fmt_mm(check.tendon_bounds_m[0], 0)} mm"
     if fam == "tendon_max":
-        return f"longest tendon {_mm(v + check.tendon_bounds_m[1])} mm > {_mm(check.tendon_bounds_m[1], 0)} mm"
+        return f"longest tendon {fmt_mm(v + check.tendon_bounds_m[1])} mm > {fmt_mm(check.tendon_bounds_m[1], 0)} mm"
     if fam == "moment_arm":
         return f"+{1000 * v:.2f} mm short"
     return f"capacity {100 * (1 - v):.1f} % of the requirement"

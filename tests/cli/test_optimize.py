@@ -79,7 +79,7 @@ def test_existing_run_is_refused_without_resume(default_study_run):
 def test_ctrl_c_while_writing_the_results_exits_130_and_says_how_to_finish(tmp_path, monkeypatch):
     """Ctrl-C after the search, while the run folder is written: exit 130, every trial stored, and
     ``exodesign report`` then writes the results."""
-    import exodesign.report.optimize_report as orep
+    import exodesign.runs as orep
 
     real = orep.write_run_folder
 

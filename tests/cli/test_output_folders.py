@@ -166,7 +166,7 @@ def test_a_failed_start_leaves_no_folder_behind(tmp_path):
 def test_resume_of_a_run_stopped_before_it_stored_anything_starts_it(tmp_path):
     """Killed between writing study.resolved.yaml and the first trial: --resume starts the run."""
     from exodesign.optimize.run_folder import started_but_empty
-    from exodesign.report.optimize_report import write_resolved_study
+    from exodesign.optimize.run_folder import write_resolved_study
     from exodesign.study import load_study
 
     study, _ = load_study(STUDY)

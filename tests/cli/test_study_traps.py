@@ -108,7 +108,7 @@ def test_a_per_kg_requirement_names_the_wearer_without_a_mass(tmp_path):
     rows = ["phase,hip_flexion_deg,knee_flexion_deg,ankle_dorsiflexion_deg"]
     import numpy as np
 
-    from exodesign.gait.shape import reference_cycle
+    from exodesign.gait.population import reference_cycle
 
     ref = np.degrees(reference_cycle("walking", 101))          # a plausible walking cycle
     for ph, (h, k, a) in zip(np.linspace(0, 100, 101), ref):

@@ -9,6 +9,7 @@ import pytest
 
 from exodesign.anthropometry import HEIGHT_RATIOS
 from exodesign.geometry import Attachment
+from exodesign.kinematics import with_tendons_from_standing
 from exodesign.presets import paper_design
 
 from .._opensim import _no_opensim_log_file  # noqa: F401  (autouse fixture)
@@ -61,7 +62,7 @@ def variant_design():
     muscles = tuple(new[mu.name] for mu in base.muscles)
     d = dataclasses.replace(base, muscles=muscles, pelvic_tilt=math.radians(7.5), reference_height=H,
                             tendon="fixed", name="variant")
-    return d.with_tendons_from_standing()
+    return with_tendons_from_standing(d)
 
 
 DESIGNS = {"paper": paper_design, "variant": variant_design}

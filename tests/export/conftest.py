@@ -11,6 +11,7 @@ import pytest
 import yaml
 
 from exodesign.geometry import Attachment, Design
+from exodesign.kinematics import with_tendons_from_standing
 from exodesign.presets import paper_design
 
 from .._opensim import _no_opensim_log_file  # noqa: F401  (autouse fixture)
@@ -50,7 +51,7 @@ def variant_design(tendon: str = "standing") -> Design:
                             pelvic_tilt=math.radians(7.5), reference_height=1.75, name="variant",
                             description="test variant")
     if tendon == "fixed":
-        d = dataclasses.replace(d, tendon="fixed", name="variant-fixed").with_tendons_from_standing()
+        d = with_tendons_from_standing(dataclasses.replace(d, tendon="fixed", name="variant-fixed"))
     return d
 
 
@@ -71,10 +72,13 @@ def design_file(tmp_path_factory) -> Path:
 
 
 def make_run_folder(root: Path, *, knee: int | None = 7, study_changes=None, with_study: bool = True) -> Path:
-    """A run folder as ``exodesign optimize`` leaves it (the files export reads): designs/,
-    pareto_both.csv (number, knee, design_file), study.resolved.yaml (the default study, adults,
-    with ``study_changes`` applied to its dict)."""
-    from exodesign.report.optimize_report import resolved_study_dict
+    """A run folder as ``exodesign optimize`` leaves it (the files export reads): designs/ (with
+    recommended.yaml = trial ``knee``), pareto_both.csv (number, knee, design_file), metadata.json
+    (its ``recommended`` record; nothing feasible when ``knee`` is None), study.resolved.yaml (the
+    default study, adults, with ``study_changes`` applied to its dict)."""
+    import json
+
+    from exodesign.optimize.run_folder import resolved_study_dict
     from exodesign.study import load_study, study_from_dict
 
     run = root
@@ -89,6 +93,14 @@ def make_run_folder(root: Path, *, knee: int | None = 7, study_changes=None, wit
         w.writerow(["number", "knee", "design_file", "feasible"])
         for n in (12, 7):
             w.writerow([n, n == knee, f"designs/both_{n}.yaml", True])
+    if knee is not None:
+        dataclasses.replace(files[f"both_{knee}"], name="default-recommended").to_yaml(
+            run / "designs" / "recommended.yaml")
+        rec = {"set": "both", "trial": knee, "design_file": "designs/recommended.yaml", "feasible": True}
+    else:
+        rec = {"set": "least_infeasible", "trial": 3, "design_file": "designs/least_infeasible_3.yaml",
+               "feasible": False}
+    (run / "metadata.json").write_text(json.dumps({"format": "exodesign-optimize-run/1", "recommended": rec}))
     if with_study:
         study, folder = load_study(STUDY)
         d = resolved_study_dict(study, folder)

@@ -57,22 +57,30 @@ def test_design_id_with_a_design_file(design_file, tmp_path, out):
     _fails(tmp_path, (design_file, "7", "yaml", out.with_suffix(".yaml")), {}, "--design", str(design_file))
 
 
-def test_recommended_without_knee(tmp_path, out):
+def test_recommended_without_a_feasible_design(tmp_path, out):
     run = make_run_folder(tmp_path / "run", knee=None, with_study=False)
-    _fails(tmp_path, (run, "recommended", "yaml", out.with_suffix(".yaml")), {}, "knee", "pareto_both.csv")
+    _fails(tmp_path, (run, "recommended", "yaml", out.with_suffix(".yaml")), {}, "recommended", "metadata.json",
+           "no feasible design")
 
 
-def test_recommended_without_pareto_file(tmp_path, out):
+def test_recommended_without_metadata(tmp_path, out):
     run = make_run_folder(tmp_path / "run", with_study=False)
-    (run / "pareto_both.csv").unlink()
-    _fails(tmp_path, (run, "recommended", "yaml", out.with_suffix(".yaml")), {}, "--design", "pareto_both.csv")
+    (run / "metadata.json").unlink()
+    _fails(tmp_path, (run, "recommended", "yaml", out.with_suffix(".yaml")), {}, "recommended", "metadata.json",
+           "exodesign report")
 
 
-def test_pareto_file_without_knee_column(tmp_path, out):
+def test_recommended_design_file_missing(tmp_path, out):
     run = make_run_folder(tmp_path / "run", with_study=False)
-    with open(run / "pareto_both.csv", "w", newline="") as f:
-        csv.writer(f).writerows([["number", "design_file"], [7, "designs/both_7.yaml"]])
-    _fails(tmp_path, (run, "recommended", "yaml", out.with_suffix(".yaml")), {}, "knee", "missing column")
+    (run / "designs" / "recommended.yaml").unlink()
+    _fails(tmp_path, (run, "recommended", "yaml", out.with_suffix(".yaml")), {}, "--design", "recommended.yaml",
+           "exodesign report")
+
+
+def test_damaged_metadata(tmp_path, out):
+    run = make_run_folder(tmp_path / "run", with_study=False)
+    (run / "metadata.json").write_text('{"recommended": ')
+    _fails(tmp_path, (run, "recommended", "yaml", out.with_suffix(".yaml")), {}, "metadata.json", "not valid JSON")
 
 
 @pytest.mark.parametrize("height, words", [

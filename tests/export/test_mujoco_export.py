@@ -13,7 +13,7 @@ from exodesign.export import export, pressure_limits, resolve_design  # noqa: E4
 from exodesign.export.formats import export_mjcf, gait_angles  # noqa: E402
 from exodesign.export.source import source_gaitsets  # noqa: E402
 from exodesign.geometry import MUSCLE_NAMES  # noqa: E402
-from exodesign.kinematics import evaluate  # noqa: E402
+from exodesign.kinematics import design_tendon_lengths, evaluate  # noqa: E402
 
 from .conftest import TOL, record  # noqa: E402
 
@@ -65,7 +65,7 @@ def test_structure(design, tmp_path):
         assert m.actuator_ctrllimited[a]
         assert m.actuator_forcelimited[a] and list(m.actuator_forcerange[a]) == [0.0, build.force_cap[i]]
     assert _numeric(m, "exo_height_m")[0] == H
-    assert np.array_equal(_numeric(m, "exo_tendon_length_m"), design.tendon_lengths(H))
+    assert np.array_equal(_numeric(m, "exo_tendon_length_m"), design_tendon_lengths(design, H))
     assert np.array_equal(_numeric(m, "exo_rest_length_m"), design.rest_lengths)
     assert np.array_equal(_numeric(m, "exo_max_pressure_pa"), p_max)
     assert np.array_equal(_numeric(m, "exo_gain_fit_max_rel_error"), build.max_rel_error)

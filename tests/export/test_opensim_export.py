@@ -14,7 +14,7 @@ from exodesign.export import export, pressure_limits  # noqa: E402
 from exodesign.export.formats import catalogue_size  # noqa: E402
 from exodesign.gait import read_opensim_table  # noqa: E402
 from exodesign.geometry import MUSCLE_NAMES  # noqa: E402
-from exodesign.kinematics import evaluate  # noqa: E402
+from exodesign.kinematics import design_tendon_lengths, evaluate  # noqa: E402
 
 from .conftest import TOL, record  # noqa: E402
 
@@ -44,7 +44,7 @@ def test_structure_and_actuator_parameters(design, tmp_path):
         ["WeldJoint", "PinJoint", "PinJoint", "PinJoint"]
     fs = model.getForceSet()
     assert fs.getSize() == 6
-    tendon = design.tendon_lengths(H)
+    tendon = design_tendon_lengths(design, H)
     p_max = pressure_limits(design)
     for i, name in enumerate(MUSCLE_NAMES):
         act = osim.McKibbenActuator.safeDownCast(fs.get(name))
@@ -58,7 +58,7 @@ def test_structure_and_actuator_parameters(design, tmp_path):
         assert act.getMaxControl() == p_max[i] == size.max_pressure
         path = act.getGeometryPath().getPathPointSet()
         assert path.getSize() == len(mu.points)
-    assert "Design.tendon_lengths" in model.get_credits()
+    assert "design_tendon_lengths(design, height)" in model.get_credits()
 
 
 def test_export_caps_pressure_with_the_study(run_folder, tmp_path):

@@ -57,8 +57,8 @@ def test_yaml_hand_written_file_is_canonicalised(tmp_path):
 
 @pytest.mark.parametrize("design_id, stem", [
     ("7", "both_7"), (7, "both_7"), ("12", "both_12"), ("21", "walking_21"), ("3", "least_infeasible_3"),
-    ("walking_7", "walking_7"), ("running_7.yaml", "running_7"), ("recommended", "both_7"),
-    ("RECOMMENDED", "both_7"),
+    ("walking_7", "walking_7"), ("running_7.yaml", "running_7"), ("recommended", "recommended"),
+    ("RECOMMENDED", "recommended"),
 ])
 def test_design_ids(run_folder, design_id, stem, tmp_path):
     src = resolve_design(run_folder, design_id)
@@ -70,12 +70,19 @@ def test_design_ids(run_folder, design_id, stem, tmp_path):
     assert out[0].read_bytes() == src.path.read_bytes()       # a run's design file is already canonical
 
 
-def test_recommended_follows_the_knee_column(tmp_path):
+def test_recommended_is_the_design_metadata_names(tmp_path):
+    """One source of truth: ``metadata.json``'s ``recommended`` record, not the knee column."""
+    import json
+
     run = make_run_folder(tmp_path / "run", knee=12, with_study=False)
     src = resolve_design(run, "recommended")
-    assert src.path.name == "both_12.yaml"
-    assert Design.from_yaml(src.path) == dataclasses.replace(variant_design(), name="default-both_12")
-    assert "knee point" in src.label
+    assert src.path.name == "recommended.yaml"
+    assert Design.from_yaml(src.path) == dataclasses.replace(variant_design(), name="default-recommended")
+    meta = json.loads((run / "metadata.json").read_text())
+    meta["recommended"]["design_file"] = "designs/walking_21.yaml"      # e.g. the size chart chose another
+    (run / "metadata.json").write_text(json.dumps(meta))
+    assert resolve_design(run, "recommended").path.name == "walking_21.yaml"
+    assert "recommended design" in src.label
 
 
 def test_yaml_from_a_real_optimize_run_folder_layout(tmp_path):

@@ -5,7 +5,7 @@ import warnings
 import pytest
 from optuna.storages.journal import JournalFileBackend, JournalStorage
 
-from exodesign.report.optimize_report import write_run_folder
+from exodesign.runs import report_run
 
 from .helpers import fill, make_problem, make_study
 
@@ -37,6 +37,6 @@ def run(tmp_path_factory, tiny_study, tiny_problem):
     ostudy, ev = fill(tiny_problem, 80, seed=3, storage=storage)
     with warnings.catch_warnings():
         warnings.simplefilter("error", RuntimeWarning)   # a design that does not reproduce fails here
-        meta = write_run_folder(folder, tiny_study, None, tiny_problem, ostudy, seed=3, storage_url=str(journal),
+        meta = report_run(folder, tiny_study, tiny_problem, ostudy, seed=3, storage_url=str(journal),
                                 command="exodesign optimize tiny.yaml", status="complete", wall_time_s=1.5)
     return Run(folder, tiny_study, tiny_problem, ostudy, ev, meta)

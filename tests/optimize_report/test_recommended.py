@@ -17,7 +17,7 @@ from exodesign.evaluation import evaluate_design
 from exodesign.export.source import resolve_design
 from exodesign.geometry import Design
 from exodesign.optimize.setup import build_problem
-from exodesign.report.optimize_report import write_run_folder
+from exodesign.runs import report_run
 from exodesign.sizes import DEFAULT_HEIGHTS_M
 from exodesign.study import study_from_dict
 
@@ -40,7 +40,7 @@ def robust_run(tmp_path_factory):
     ostudy, _ = fill(problem, 120, seed=5, storage=storage, name="tiny_robust")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        meta = write_run_folder(folder, study, None, problem, ostudy, seed=5, storage_url=str(folder / "study.journal"),
+        meta = report_run(folder, study, problem, ostudy, seed=5, storage_url=str(folder / "study.journal"),
                                 command="exodesign optimize tiny_robust.yaml", status="completed")
     return folder, study, problem, meta
 
@@ -154,7 +154,7 @@ def test_margins_that_make_the_lp_infeasible_are_named(tmp_path):
     assert not ev.feasible.any()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        meta = write_run_folder(tmp_path, study, None, problem, ostudy, seed=1)
+        meta = report_run(tmp_path, study, problem, ostudy, seed=1)
     assert meta["recommended"]["feasible"] is False
     text = (tmp_path / "report.md").read_text()
     assert "without the contraction margin (24 points)" in text or "without the stretch margin (2.9 points)" in text

@@ -12,7 +12,7 @@ from optuna.storages.journal import JournalFileBackend, JournalStorage
 from exodesign.geometry import MUSCLE_NAMES, Design
 from exodesign.kinematics import evaluate
 from exodesign.optimize import pareto as P
-from exodesign.report.optimize_report import report_from_run_dir, write_run_folder
+from exodesign.runs import report_from_run_dir, report_run
 from exodesign.study import load_study
 
 from .helpers import fill, make_problem, make_study
@@ -146,7 +146,7 @@ def test_nothing_feasible_writes_least_infeasible_report(tmp_path):
     storage = JournalStorage(JournalFileBackend(str(folder / "journal.log")))
     ostudy, ev = fill(problem, 25, seed=5, storage=storage)
     assert not ev.feasible.any()
-    meta = write_run_folder(folder, study, None, problem, ostudy, seed=5, storage_url=str(folder / "journal.log"),
+    meta = report_run(folder, study, problem, ostudy, seed=5, storage_url=str(folder / "journal.log"),
                             status="complete", make_figures=True)
     text = (folder / "report.md").read_text()
     assert "No feasible design" in text and "least-infeasible" in text
@@ -172,7 +172,7 @@ def test_objectives_subset_and_shared_tendon(tmp_path):
                        design_space={**make_study().design_space.model_dump(mode="json"), "tendon": "shared"})
     problem = make_problem(study)
     ostudy, _ = fill(problem, 40, seed=6)
-    meta = write_run_folder(tmp_path, study, None, problem, ostudy, make_figures=False)
+    meta = report_run(tmp_path, study, problem, ostudy, make_figures=False)
     assert (tmp_path / "pareto_walking.csv").is_file() and (tmp_path / "pareto_both.csv").is_file()
     assert not (tmp_path / "pareto_running.csv").exists()
     assert meta["reproduction"]["n_failing"] == 0 and meta["reproduction"]["n_designs"] > 0
@@ -185,7 +185,7 @@ def test_per_subject_tendon_is_flagged(tmp_path):
     problem = make_problem(study)
     ostudy, _ = fill(problem, 40, seed=7)
     with pytest.warns(RuntimeWarning, match="do NOT reproduce"):
-        meta = write_run_folder(tmp_path, study, None, problem, ostudy, make_figures=False)
+        meta = report_run(tmp_path, study, problem, ostudy, make_figures=False)
     assert meta["reproduction"]["n_failing"] > 0
     assert "> **WARNING:**" in (tmp_path / "report.md").read_text()
 
@@ -195,7 +195,7 @@ def test_single_objective_study(tmp_path):
                        population={"subjects": ["fukuchi-run-g01s0[1-3]"]})
     problem = make_problem(study)
     ostudy, ev = fill(problem, 30, seed=8)
-    meta = write_run_folder(tmp_path, study, None, problem, ostudy)
+    meta = report_run(tmp_path, study, problem, ostudy)
     assert set(meta["pareto_sets"]) == {"running", "both"}
     best = ev.F[ev.feasible, 0].min()
     front = pd.read_csv(tmp_path / "pareto_both.csv")
@@ -207,7 +207,7 @@ def test_single_objective_study(tmp_path):
 
 def test_no_complete_trial(tmp_path, tiny_study, tiny_problem):
     ostudy, _ = fill(tiny_problem, 0, seed=9, n_failed=2)
-    meta = write_run_folder(tmp_path, tiny_study, None, tiny_problem, ostudy, make_figures=False)
+    meta = report_run(tmp_path, tiny_study, tiny_problem, ostudy, make_figures=False)
     assert meta["recommended"] is None and meta["n_trials"] == 0 and meta["trials"]["fail"] == 2
     assert "No complete trial" in (tmp_path / "report.md").read_text()
     assert len(pd.read_parquet(tmp_path / "trials.parquet")) == 0

@@ -7,14 +7,15 @@ import pytest
 
 from exodesign.optimize import pareto as P
 from exodesign.optimize import runner
-from exodesign.report.optimize_report import report_from_run_dir, write_resolved_study, write_run_folder
+from exodesign.optimize.run_folder import write_resolved_study
+from exodesign.runs import report_from_run_dir, report_run
 
 
 def test_runner_folder_report(tmp_path, tiny_study, tiny_problem):
     run_dir = tmp_path / "run"
     write_resolved_study(run_dir, tiny_study)           # as before a run, so a killed run can be reported
     result = runner.run_study(tiny_study, tiny_problem, run_dir, trials=30, seed=1, progress=False)
-    meta = write_run_folder(run_dir, tiny_study, None, tiny_problem, result.study, seed=1,
+    meta = report_run(run_dir, tiny_study, tiny_problem, result.study, seed=1,
                             storage_url=result.storage_url, status="completed", make_figures=False)
     assert meta["n_trials"] == 30 and meta["n_feasible"] == result.n_feasible
     assert meta["wall_time_s"] is not None and meta["run"]["stopped_by"] == "trials"

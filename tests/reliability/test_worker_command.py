@@ -117,7 +117,7 @@ def test_worker_targets_and_refusals(tmp_path):
     run.mkdir()
     (run / "run.json").write_text(json.dumps({"study_name": "joinme", "storage_url": f"journal:{run}/study.journal",
                                               "embedded": True}))
-    from exodesign.report.optimize_report import write_resolved_study
+    from exodesign.optimize.run_folder import write_resolved_study
     from exodesign.study import load_study
 
     write_resolved_study(run, load_study(study_file)[0], study_file)

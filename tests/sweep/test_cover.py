@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from exodesign.sizes import (brute_force_cover, certificate, downward_closure, greedy_cover, is_downward_closed, reach,
+from exodesign.cover import (brute_force_cover, certificate, downward_closure, greedy_cover, is_downward_closed, reach,
                              servable)
 
 

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from exodesign.geometry import MUSCLE_NAMES
+from exodesign.kinematics import standing_path_lengths, with_tendons_from_standing
 from exodesign.optimize.problem import Problem
 from exodesign.sizes import check_fixed_design, height_groups
 from exodesign.sweep import fixed_design_summary
@@ -54,7 +55,7 @@ def test_a_design_with_too_long_a_muscle_fails_below_on_its_tendon(tiny_problem,
     a negative tendon, which no fitter can set."""
     p, x, ev, d = at_170
     m = 0
-    L0 = d.standing_path_lengths(1.70)[m]
+    L0 = standing_path_lengths(d, 1.70)[m]
     eps = d.muscles[m].standing_length_change
     l0 = (L0 - 0.002) / (1.0 + eps)
     long = replace(d, muscles=tuple(replace(mu, rest_length=float(l0)) if i == m else mu
@@ -72,7 +73,7 @@ def test_a_design_with_too_long_a_muscle_fails_below_on_its_tendon(tiny_problem,
 
 def test_fixed_tendons_stay_the_same_for_every_height(tiny_problem, at_170):
     p, x, ev, d = at_170
-    fixed = d.with_tendons_from_standing()
+    fixed = with_tendons_from_standing(d)
     fixed = replace(fixed, tendon="fixed")
     check = check_fixed_design(tiny_problem, fixed, [1.6, 1.7, 1.8])
     assert np.allclose(check.tendon_min, check.tendon_max)

@@ -5,10 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from exodesign.cover import brute_force_cover, is_downward_closed, servable
+from exodesign.gait.population import rescale_gaitset
 from exodesign.kinematics import evaluate
-from exodesign.sizes import (DEFAULT_HEIGHTS_M, bin_edges, brute_force_cover, check_fixed_design, height_groups,
-                             is_downward_closed, problem_on, rescale_gaitset, servable, size_chart, sizing_bounds,
-                             with_tendon_rule)
+from exodesign.sizes import (DEFAULT_HEIGHTS_M, bin_edges, check_fixed_design, height_groups, problem_on, size_chart,
+                             sizing_bounds, with_tendon_rule)
 from exodesign.sizing import SizingLimits, size_closed_form
 
 #: (tendon rule, tendon range [m]) of the small real cases: 2, 4 and 6 sizes, and a per-subject case.
@@ -178,7 +179,7 @@ def test_default_grid_and_a_study_as_input(tiny_study, candidates):
 
 
 def test_the_markdown_section(charts):
-    from exodesign.report.sweep_report import size_chart_markdown
+    from exodesign.report.size_chart import size_chart_markdown
 
     chart = charts[("shared", (0.1, 0.3))]
     text = size_chart_markdown(chart)
@@ -208,7 +209,7 @@ def test_a_binding_torque_requirement_is_not_monotone_and_is_certified_by_longer
     assert not is_downward_closed(T), "the torque check is not monotone here"
     assert chart.n_sizes == brute_force_cover(T)[0] == brute_force_cover(chart.feasible)[0]
     g, i, j = (int(v) for v in np.argwhere(chart.feasible & ~T)[0])
-    from exodesign.sizes import certificate
+    from exodesign.cover import certificate
 
     a, b = certificate(T, g, i, j)
     groups = height_groups({k: gd.gaitset for k, gd in problem.gaits.items()}, GRID)

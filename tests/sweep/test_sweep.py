@@ -70,7 +70,7 @@ def test_per_height_runs_are_at_their_height(sweep):
 def test_a_heights_report_rebuilds_on_that_heights_population(sweep):
     """`exodesign report h150/` rebuilds from the storage on the 150 cm population: same trials,
     same Pareto set, every exported design reproduces, the population table shows 1.50 m."""
-    from exodesign.report.optimize_report import report_from_run_dir
+    from exodesign.runs import report_from_run_dir
 
     out = sweep[0] / "h150"
     files = ("pareto_both.csv", "pareto_walking.csv", "pareto_running.csv",
@@ -157,7 +157,7 @@ def test_binned_mode_skips_heights_without_subjects(study_file, tmp_path, tiny_p
     for g, gd in tiny_problem.gaits.items():
         assert r175[f"n_subjects.{g}"] == gd.gaitset.n_subjects
     # its report rebuilt from the folder: the same subjects (the bin), every design reproduces
-    from exodesign.report.optimize_report import report_from_run_dir
+    from exodesign.runs import report_from_run_dir
 
     files = ["pareto_both.csv", *sorted(str(p.relative_to(out / "h175")) for p in (out / "h175" / "designs").glob("*.yaml"))]
     before = {f: (out / "h175" / f).read_text() for f in files}

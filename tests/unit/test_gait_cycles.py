@@ -187,3 +187,46 @@ def test_alexander_relation_at_froude_one():
     assert alexander_stride_length(v, h) == pytest.approx(2.3 * h)
     assert alexander_stride_duration(v, h) == pytest.approx(2.3 * h / v)
     assert duration_from_cadence(120.0) == pytest.approx(1.0)
+
+
+def test_bmclab_running_heel_strikes_and_the_contact_that_is_not_in_its_grf():
+    """BMClab running GRF (300 Hz, 0–0.817 s): one right contact (0.0541 s) and one left (0.4014 s),
+    each at its 20 N crossing to a sample. The next right contact (≈ 0.73 s from the knee) is not in
+    the file: its right vertical force is exactly 0 from 0.327 s to the end (presumably off the
+    plate), so nothing is missed. The same right stance put at 0.75 s is found at its crossing
+    (0.7708 s), although the end of the record cuts it 46 ms later (less than ``min_stance_s``)."""
+    from tests._gaitfiles import RUN_GRF
+    g = read_opensim_table(RUN_GRF)
+    t = g.time
+    for col, expected in (("R_ground_force_vy", 0.0541), ("L_ground_force_vy", 0.4014)):
+        f = g.column(col)
+        hs = heel_strikes(t, f)
+        assert hs.shape == (1,)
+        i = int(np.flatnonzero(f >= 20.0)[0])
+        assert t[i - 1] < hs[0] <= t[i] and hs[0] == pytest.approx(expected, abs=1e-4)
+    f = g.column("R_ground_force_vy")
+    assert np.all(f[t >= 0.327] == 0.0)
+    # the right stance moved to start at 0.75 s: only its first 67 ms fit in the record
+    i0 = int(np.flatnonzero(f > 0)[0]) - 1                  # last zero sample before the contact
+    j0 = int(np.searchsorted(t, 0.75))
+    moved = f.copy()
+    n = len(t) - j0
+    moved[j0:] = f[i0:i0 + n]
+    hs = heel_strikes(t, moved)
+    k = j0 + int(np.flatnonzero(moved[j0:] >= 20.0)[0])
+    assert hs.shape == (2,) and t[k - 1] < hs[1] <= t[k] and hs[1] == pytest.approx(0.7708, abs=1e-4)
+    assert hs[1] - hs[0] == pytest.approx(t[j0] - t[i0], abs=1e-6)   # same crossing, shifted
+
+
+def test_shipped_grf_records_give_no_false_contacts():
+    """Every 20 N heel strike of the shipped GRF files, by side (the gait2392 left one at 2.459 s
+    is cut by the end of the record 41 ms later and kept)."""
+    from tests._gaitfiles import GRF, RUN_GRF
+    from exodesign.gait.datasets import data_dir
+    moco = data_dir() / "opensim-moco-walking" / "grf_walk.mot"
+    cases = {(GRF, "ground_force_vy"): [0.6182, 1.8522], (GRF, "1_ground_force_vy"): [1.2452, 2.4588],
+             (moco, "ground_force_r_vy"): [0.2668, 1.4112], (moco, "ground_force_l_vy"): [0.8355],
+             (RUN_GRF, "R_ground_force_vy"): [0.0541], (RUN_GRF, "L_ground_force_vy"): [0.4014]}
+    for (path, col), expected in cases.items():
+        g = read_opensim_table(path)
+        np.testing.assert_allclose(heel_strikes(g.time, g.column(col)), expected, atol=1e-4, err_msg=col)

@@ -8,6 +8,7 @@ import pytest
 
 from exodesign.errors import GaitDataError
 from exodesign.gait import load_gait_files, load_population
+from exodesign.gait.population import reference_cycle
 from exodesign.gait.shape import MIN_CORRELATION, shape_correlations
 
 DATA = Path(__file__).resolve().parents[2] / "exodesign" / "data" / "opensim-gait2392-walking"
@@ -50,7 +51,7 @@ def _load(path, **kw):
 
 def test_the_real_file_passes():
     gs = _load(IK)
-    C = shape_correlations(gs.cycles.angles, "walking")
+    C = shape_correlations(gs.cycles.angles, reference_cycle("walking", gs.cycles.angles.shape[-2]))
     assert np.all(np.diag(C) > 0.7), C
 
 
@@ -76,5 +77,5 @@ def test_every_shipped_wearer_passes_with_room():
     pop = load_population("all")
     for g in pop.gaits:
         A = np.asarray(pop.gait(g).angles)
-        own = np.array([np.diag(shape_correlations(A[s][None], g)) for s in range(len(A))])
+        own = np.array([np.diag(shape_correlations(A[s][None], reference_cycle(g, A.shape[-2]))) for s in range(len(A))])
         assert own.min() >= 0.6 > MIN_CORRELATION            # 0.65: a child's ankle

@@ -11,6 +11,7 @@ import yaml
 from exodesign.anthropometry import PAPER_MEAN_HEIGHT_M, segment_lengths
 from exodesign.errors import DesignError
 from exodesign.geometry import Attachment, Design
+from exodesign.kinematics import design_tendon_lengths, standing_path_lengths, with_tendons_from_standing
 from exodesign.presets import PAPER_REST_LENGTHS, paper_design
 
 from ..conftest import random_design
@@ -23,12 +24,12 @@ def test_paper_preset_matches_the_paper(paper):
     # every tendon non-negative in the standing pose, at the reference height and across the
     # heights of the shipped adults
     for h in (1.50, PAPER_MEAN_HEIGHT_M, 1.90):
-        assert np.all(paper.tendon_lengths(h) >= 0), h
+        assert np.all(design_tendon_lengths(paper, h) >= 0), h
 
 
 @pytest.mark.parametrize("seed", range(5))
 def test_yaml_round_trip_is_exact(tmp_path, seed):
-    d = random_design(np.random.default_rng(seed), tendon="fixed").with_tendons_from_standing()
+    d = with_tendons_from_standing(random_design(np.random.default_rng(seed), tendon="fixed"))
     path = tmp_path / "d.yaml"
     text = d.to_yaml(path)
     back = Design.from_yaml(path)
@@ -81,9 +82,9 @@ def test_lengths_scale_with_height_when_every_coordinate_does(rng):
                 insertion=replace(m.insertion, along_scaling="height", offset_scaling="height"),
                 via=tuple(replace(v, along_scaling="height", offset_scaling="height") for v in m.via))
         for m in d.muscles))
-    ref = d.standing_path_lengths(d.reference_height)
+    ref = standing_path_lengths(d, d.reference_height)
     for h in (1.2, 1.5, 2.0):
-        np.testing.assert_allclose(d.standing_path_lengths(h), ref * h / d.reference_height, rtol=1e-14)
+        np.testing.assert_allclose(standing_path_lengths(d, h), ref * h / d.reference_height, rtol=1e-14)
 
 
 def test_fixed_offsets_do_not_scale():
@@ -103,22 +104,21 @@ def test_fixed_tendons_from_standing_match_the_standing_rule_at_the_reference_he
     """With standing length changes ε0 ≠ 0: a fixed design whose tendons come from the standing
     pose (given explicitly or left None) gives a wearer of the reference height the same tendons,
     path lengths and muscle lengths as the standing design."""
-    from exodesign.geometry import DesignBatch
-    from exodesign.kinematics import path_coefficients, tendon_lengths
+    from exodesign.kinematics import DesignBatch, path_coefficients, tendon_lengths
 
     rng = np.random.default_rng(seed)
     d = random_design(rng, tendon="standing")
     d = replace(d, muscles=tuple(replace(m, standing_length_change=float(rng.uniform(-0.1, 0.03)))
                                  for m in d.muscles))
     assert np.all(d.standing_length_changes != 0)
-    want = d.tendon_lengths()
-    np.testing.assert_allclose(want, d.standing_path_lengths() - d.rest_lengths * (1 + d.standing_length_changes),
+    want = design_tendon_lengths(d)
+    np.testing.assert_allclose(want, standing_path_lengths(d) - d.rest_lengths * (1 + d.standing_length_changes),
                                rtol=0, atol=1e-15)
-    given = replace(d.with_tendons_from_standing(), tendon="fixed")
+    given = replace(with_tendons_from_standing(d), tendon="fixed")
     implicit = replace(d, tendon="fixed")
     for fixed in (given, implicit):
-        np.testing.assert_allclose(fixed.tendon_lengths(), want, rtol=0, atol=1e-15)
-        np.testing.assert_allclose(fixed.tendon_lengths(1.9), want, rtol=0, atol=1e-15)   # fixed: any height
+        np.testing.assert_allclose(design_tendon_lengths(fixed), want, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(design_tendon_lengths(fixed, 1.9), want, rtol=0, atol=1e-15)   # fixed: any height
         batch = DesignBatch.from_designs([fixed])
         for h in (d.reference_height, 1.55):                                       # the batch path too
             got = tendon_lengths(batch, path_coefficients(batch, np.array([h])))[0, 0]
@@ -158,5 +158,5 @@ def test_a_design_built_in_python_gets_the_checks_of_a_design_file(paper, make, 
 def test_tendon_and_standing_lengths_keep_the_shape_of_the_heights(paper, tendon):
     d = replace(paper, tendon=tendon)
     for h, shape in ((None, (6,)), (1.7, (6,)), ([1.6, 1.8], (2, 6)), (np.array([[1.6, 1.7, 1.8]]), (1, 3, 6))):
-        assert d.tendon_lengths(h).shape == shape and d.standing_path_lengths(h).shape == shape
-    np.testing.assert_array_equal(d.tendon_lengths([1.6, 1.8])[1], d.tendon_lengths(1.8))
+        assert design_tendon_lengths(d, h).shape == shape and standing_path_lengths(d, h).shape == shape
+    np.testing.assert_array_equal(design_tendon_lengths(d, [1.6, 1.8])[1], design_tendon_lengths(d, 1.8))

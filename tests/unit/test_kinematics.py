@@ -6,9 +6,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from exodesign.geometry import DesignBatch
 from exodesign.presets import paper_design
-from exodesign.kinematics import evaluate, path_coefficients, peaks, prepare_gait
+from exodesign.kinematics import DesignBatch, evaluate, path_coefficients, peaks, prepare_gait
 from exodesign.reference import evaluate_reference
 
 from ..conftest import random_design

@@ -12,9 +12,9 @@ from exodesign.gait.cycles import close_cycle
 from exodesign.gait.datasets import (data_dir, load_fukuchi_running, load_lencioni_walking, load_wbds_walking,
                                      running_moment_template)
 from exodesign.gait.moments import MAX_PER_KG, check_moments, read_moment_csv, read_moment_sto
+from exodesign.gait.population import reference_moments
 from exodesign.gait.opensim_io import read_opensim_table
-from exodesign.gait.population import GaitSet, load_population
-from exodesign.sizes import rescale_gaitset
+from exodesign.gait.population import GaitSet, load_population, rescale_gaitset
 
 PCOLS = [f"p{i:03d}" for i in range(101)]
 
@@ -98,10 +98,10 @@ def _shipped_cycle():
 ])
 def test_check_moments_names_the_column_and_the_cause(change, message):
     m = load_population("default").gait("walking").moments_per_kg[:5]
-    check_moments("f.csv", m, "walking")                                   # the shipped ones pass
+    check_moments("f.csv", m, "walking", reference_moments("walking", m.shape[-2]))   # the shipped ones pass
     bad = np.stack([change(x) for x in m])
     with pytest.raises(GaitDataError, match=message):
-        check_moments("f.csv", bad, "walking")
+        check_moments("f.csv", bad, "walking", reference_moments("walking", m.shape[-2]))
 
 
 def test_user_phase_files_with_a_moment_csv_round_trip(tmp_path):

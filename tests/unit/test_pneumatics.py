@@ -60,7 +60,7 @@ def _perturbed(n: int, seed: int = 0):
     """n designs: the paper preset with attachments moved by up to ±1.5 cm and rest lengths scaled."""
     from dataclasses import replace
 
-    from exodesign.geometry import DesignBatch
+    from exodesign.kinematics import DesignBatch
 
     base = DesignBatch.from_designs([paper_design()])
     rng = np.random.default_rng(seed)

@@ -5,9 +5,8 @@ import numpy as np
 import pytest
 
 from exodesign.anthropometry import HEIGHT_RATIOS
-from exodesign.geometry import DesignBatch
 from exodesign.gait import load_population
-from exodesign.kinematics import peaks, prepare_gait
+from exodesign.kinematics import DesignBatch, peaks, prepare_gait
 from exodesign.presets import paper_design
 from exodesign.robustness import FitDraws, displace, draw_fit_errors, fit_shares, point_map
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from exodesign.evaluation import muscle_limits
-from exodesign.kinematics import peaks
+from exodesign.kinematics import peaks, with_tendons_from_standing
 from exodesign.presets import paper_design
 from exodesign.tolerance import fit_tolerances, tolerance_markdown
 
@@ -139,7 +139,7 @@ def _design(kind):
         return paper_design()
     seed = int(kind[-1])
     d = random_design(np.random.default_rng(seed), tendon=("standing", "fixed")[seed % 2])
-    return d.with_tendons_from_standing() if d.tendon == "fixed" else d
+    return with_tendons_from_standing(d) if d.tendon == "fixed" else d
 
 
 @pytest.mark.parametrize("kind, tendon", [("paper", "refit"), ("paper", "keep"), ("random2", "refit"),
