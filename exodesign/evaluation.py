@@ -162,9 +162,10 @@ def _failures(rows: pd.DataFrame) -> list[str]:
     stretch, −tendon / rest length for a negative tendon.
     """
     found = []      # (excess, order, text)
+    # pandas-stubs type every itertuples field as any Scalar (None, Timestamp, …): these columns are float
     for i, r in enumerate(rows.itertuples(index=False)):
-        k_lim, s_lim = float(r.contraction_limit), float(r.stretch_limit)  # type: ignore[arg-type]  # pandas-stubs: itertuples fields typed as any Scalar; float columns
-        k, s, t = float(r.max_contraction), float(r.max_stretch), float(r.tendon_length_m)  # type: ignore[arg-type]  # pandas-stubs: itertuples fields typed as any Scalar; float columns
+        k_lim, s_lim = float(r.contraction_limit), float(r.stretch_limit)  # type: ignore[arg-type]  # stub: field is any Scalar
+        k, s, t = float(r.max_contraction), float(r.max_stretch), float(r.tendon_length_m)  # type: ignore[arg-type]  # stub: field is any Scalar
         if np.isfinite(k_lim) and k > k_lim + LIMIT_TOLERANCE:
             obs, lim, over = _decimals_over(k, k_lim)
             found.append((k - k_lim, 3 * i, f"{r.muscle} contraction {obs} % > {lim} % ({over} points over)"))
@@ -172,7 +173,7 @@ def _failures(rows: pd.DataFrame) -> list[str]:
             obs, lim, over = _decimals_over(s, s_lim)
             found.append((s - s_lim, 3 * i + 1, f"{r.muscle} stretch {obs} % > {lim} % ({over} points over)"))
         if t < -LIMIT_TOLERANCE:
-            found.append((-t / float(r.rest_length_m), 3 * i + 2,  # type: ignore[arg-type]  # pandas-stubs: itertuples fields typed as any Scalar; float columns
+            found.append((-t / float(r.rest_length_m), 3 * i + 2,  # type: ignore[arg-type]  # stub: field is any Scalar
                           f"{r.muscle} tendon {_tendon_mm(t)} mm < 0 (the muscle is longer than the path standing)"))
     return [text for _, _, text in sorted(found, key=lambda f: (-f[0], f[1]))]
 

@@ -336,8 +336,8 @@ def mjcf_build(design: Design, height: float, *, timestep: float = 0.001, timeco
             + "; forcerange 0…F_cap (pulls only; F_cap = p_max × g at the longest muscle length of the fitted and "
               "working ranges)")
     notes.append(range_note)
-    fields: list[tuple[str, np.ndarray | list[float]]] = [("exo_joint_range_rad", jrange.reshape(-1)),
-                                                          ("exo_joint_range_margin_rad", [margin])]
+    fields: list[tuple[str, np.ndarray | list[float]]]
+    fields = [("exo_joint_range_rad", jrange.reshape(-1)), ("exo_joint_range_margin_rad", [margin])]
     if fits is not None:
         fields += [("exo_gain_fit_max_rel_error", [f.max_rel_error for f in fits]),
                    ("exo_gain_fit_contraction_min", [f.contraction_range[0] for f in fits]),

@@ -151,7 +151,8 @@ def _fukuchi(n_samples: int, artefacts: str) -> DatasetCycles:
         a, raw = read_fukuchi_cycle(f)
         meta_row = meta.loc[f.name]
         assert isinstance(meta_row, pd.Series)   # Filename is unique in the shipped metadata: one row
-        records.append((f"fukuchi-run-{m.group(1)}", int(m.group(2)), f.name, a, meta_row, max_step(raw)))
+        records.append((f"fukuchi-run-{m.group(1)}", int(m.group(2)), f.name, a,
+                        meta_row, max_step(raw)))
     dropped, kept = [], []
     for rec in records:
         sid, _, fname, a, _, step = rec
