@@ -12,8 +12,6 @@ from .geometry import JOINTS, MUSCLE_JOINT, MUSCLE_NAMES, Design
 from .kinematics import Kinematics, evaluate
 from .sizing import LIMIT_TOLERANCE, within_limits
 
-ANGLE_COLUMNS = ("hip_flexion", "knee_flexion", "ankle_dorsiflexion")
-
 #: Columns of ``fit_table`` and ``margin_table``.
 FIT_COLUMNS = ("subject_id", "gait", "height_m", "fits", "verdict", "min_contraction_margin",
                "min_stretch_margin", "n_failures")

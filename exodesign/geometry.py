@@ -52,15 +52,6 @@ MUSCLE_NAMES = (
 MUSCLE_JOINT = np.array([0, 0, 1, 1, 2, 2])
 #: (proximal, distal) segment of each joint.
 JOINT_SEGMENTS = {"hip": ("pelvis", "thigh"), "knee": ("thigh", "shank"), "ankle": ("shank", "foot")}
-#: Action of each muscle (what it does when it shortens).
-MUSCLE_ACTION = (
-    "hip extension",
-    "hip flexion",
-    "knee flexion",
-    "knee extension",
-    "ankle plantar flexion",
-    "ankle dorsiflexion",
-)
 SCALINGS = ("height", "fixed")
 TENDON_MODES = ("standing", "fixed")
 #: Largest |along| or |offset| of an attachment [m]: the longest segment of a 2.5 m tall wearer

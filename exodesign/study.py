@@ -25,13 +25,8 @@ ACTIONS = ("hip_extension", "hip_flexion", "knee_flexion", "knee_extension",
            "ankle_plantar_flexion", "ankle_dorsiflexion")
 #: Muscle (0-based) that produces each action.
 ACTION_MUSCLE = {a: i for i, a in enumerate(ACTIONS)}
-OBJECTIVES = ("walking_velocity", "running_velocity", "volume", "torque_margin",
-              "air_per_stride", "valve_conductance", "assistance_error")
 #: Objectives that need an ``assistance`` block.
 ASSIST_OBJECTIVES = ("air_per_stride", "valve_conductance", "assistance_error")
-POINTS = ("origin", "insertion", "via")
-COORDINATES = ("along", "offset")
-SIZES = ("10mm", "20mm", "40mm")
 
 
 def _takes_bool(annotation) -> bool:

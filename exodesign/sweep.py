@@ -34,7 +34,6 @@ from .optimize.run_folder import HEIGHT_MARKER, RunFolder
 from .paths import require_folder_path
 from .sizes import MODES, bin_edges, group_complete, height_groups
 
-SWEEP_FORMAT = "exodesign-sweep/1"
 HEIGHT_FORMAT = "exodesign-sweep-height/1"
 MARKER = HEIGHT_MARKER
 #: Grid spacing of the fixed-design check [m] (rescale mode; binned mode uses the sweep heights).

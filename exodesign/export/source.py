@@ -74,7 +74,7 @@ def _load_design_file(path: Path) -> Design:
 
 def _design_files(run_dir: Path) -> dict[str, Path]:
     """Stem → path of every design file in ``run_dir/designs``."""
-    folder = run_dir / "designs"
+    folder = RunFolder(run_dir).designs_dir
     if not folder.is_dir():
         raise InputError(str(run_dir), "RUN_DIR", "not a run folder of exodesign optimize (no designs/ folder) "
                                                   "and not a design file")

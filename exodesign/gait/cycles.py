@@ -34,7 +34,6 @@ from .validate import MIN_SAMPLES_PER_CYCLE, check_finite, check_time
 G = 9.81  # m/s²
 WINTER_LEG_LENGTH_RATIO = 0.530  # hip (greater trochanter) height / body height, Winter
 ALEXANDER_A, ALEXANDER_B = 2.3, 0.3  # λ/h = 2.3 (v²/(g h))^0.3, Alexander (1984)
-DURATION_SOURCES = ("cadence", "alexander1984", "time_column", "study")
 
 
 @dataclass(frozen=True, eq=False)

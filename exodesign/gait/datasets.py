@@ -511,9 +511,3 @@ def load_opensim_example(name: str = "gait2392", n_samples: int = 101,
     ex = _opensim_example(name, int(n_samples), float(threshold_n))
     return replace(ex, subjects=ex.subjects.copy())
 
-
-DATASET_LOADERS = {
-    "fukuchi-running": load_fukuchi_running,
-    "wbds-walking": load_wbds_walking,
-    "lencioni-walking": load_lencioni_walking,
-}

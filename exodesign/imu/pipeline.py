@@ -79,8 +79,7 @@ def _saturation(sensor: SensorData, kind: str, rng) -> tuple[int, float | None]:
     return n, (float(sensor.time_s[np.argmax(hit)]) if n else None)
 
 
-def load_sensors(files, mapping: ImuMapping, sides=("R", "L"),
-                 need_orientation_path: str | None = None) -> dict:
+def load_sensors(files, mapping: ImuMapping, sides=("R", "L")) -> dict:
     """Read ``files``; return {(segment, side): SensorData} on one common time base.
 
     Raises InputError for a mapped sensor missing from the files, a needed segment missing

@@ -53,7 +53,6 @@ STORED_SIGN = {"walking_velocity": 1.0, "running_velocity": 1.0, "volume": 1.0, 
 REFERENCE_POINT = {"walking_velocity": 2.0, "running_velocity": 4.0, "volume": 1.0e-3, "torque_margin": 1.0,
                    "air_per_stride": 1.0e-2, "valve_conductance": 5.0e-7, "assistance_error": 1.0}
 
-SET_NAMES = ("walking", "running", "both")
 
 #: Constraint families and their units (``Problem.constraint_names``: ``<family>.<...>``).
 CONSTRAINT_UNITS = {"sizing": "m", "moment_arm": "m", "torque": "-", "robust": "share of draws", "assist": "-"}

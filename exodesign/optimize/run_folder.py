@@ -265,9 +265,6 @@ class RunFolder:
     def designs_dir(self) -> Path:
         return self.path / "designs"
 
-    def pareto_file(self, set_name: str) -> Path:
-        return self.path / f"pareto_{set_name}.csv"
-
     # ---- records ---------------------------------------------------------------------------------
     def metadata(self, tolerant: bool = False) -> dict:
         """``metadata.json`` (``{}`` if missing)."""
