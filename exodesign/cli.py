@@ -170,7 +170,7 @@ def evaluate(design_file, gait, subjects, population, out, fmt, no_figures, over
             from .study import load_assistance
 
             assist = (*load_assistance(assistance_file), str(assistance_file))
-        from .report.output import check_out_folder
+        from .files import check_out_folder
         check_out_folder(out, overwrite)         # fail fast; write_evaluation checks again
         from .evaluation import evaluate_design
         from .gait import load_population

@@ -5,7 +5,7 @@ A run folder is new, empty, or a run folder of the same study: then ``--resume``
 is refused: a run never deletes or replaces a file it did not write. Inside ``designs/`` and
 ``figures/``, which are replaced as whole folders, every file a run does not write is carried
 over into the new folder (:func:`is_run_design_file`, :func:`is_run_figure_file`, given to
-``report.output.atomic_directory`` as ``ours``). :class:`RunFolder` names and reads every file of
+``files.atomic_directory`` as ``ours``). :class:`RunFolder` names and reads every file of
 a run folder.
 """
 from __future__ import annotations

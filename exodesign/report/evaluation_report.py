@@ -12,7 +12,8 @@ from ..gait.population import intake_record
 from ..geometry import MUSCLE_NAMES
 from . import figures
 from .pneumatics_report import pneumatics_markdown, template_gaits
-from .output import atomic_directory, package_versions, write_json, write_table
+from ..files import atomic_directory, write_json, write_table
+from .output import package_versions
 from ..sizing import LIMIT_TOLERANCE
 
 COLUMN_DOC = """\

@@ -17,14 +17,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..files import atomic_write, read_json, write_csv, write_json, write_text
+from ..files import atomic_directory, atomic_write, read_json, write_csv, write_json, write_text
 from ..geometry import MUSCLE_NAMES
 from ..optimize import pareto as P
 from ..optimize.results import REPRODUCTION_TOL, design_file_name
 from ..optimize.run_folder import is_run_design_file, is_run_figure_file, write_resolved_study
 from ..optimize.storage import SEED_DERIVATION, stored_url
 from .markdown import fmt_mm, fmt_num, fmt_pct, md_table, objective_header, objective_text, save_fig
-from .output import atomic_directory, package_versions
+from .output import package_versions
 from .pneumatics_report import pneumatics_markdown, pressure_figure, template_gaits
 from .size_chart import size_chart_markdown
 

@@ -13,11 +13,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..files import write_csv, write_json, write_text
+from ..files import atomic_directory, write_csv, write_json, write_text
 from ..geometry import MUSCLE_NAMES
 from ..optimize import pareto as P
 from .markdown import DISPLAY, fmt_mm, fmt_num, fmt_pct, md_table, objective_text, save_fig
-from .output import atomic_directory, package_versions
+from .output import package_versions
 from .size_chart import SHORT, fmt_cm, short_list, size_chart_markdown
 
 COLORS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b"]

@@ -8,7 +8,7 @@ import yaml
 
 from exodesign.optimize.run_folder import (check_run_folder, check_sweep_folder, clear_run_folder,
                                            is_run_design_file, is_run_figure_file)
-from exodesign.report.output import atomic_directory
+from exodesign.files import atomic_directory
 from exodesign.errors import InputError
 
 from .helpers import assert_one_line_error, run_cli
