@@ -4,7 +4,8 @@
 
 * :func:`search` — the one search loop (``runner.run_study``, or ``workers.run_workers`` when the
   run uses worker processes or a shared storage);
-* :func:`report_run` — :func:`exodesign.optimize.results.analyse_run` (no files), then
+* :func:`report_run` — :func:`exodesign.optimize.results.analyse_run` (no files) and, with
+  figures, :func:`exodesign.optimize.views.run_views` (what ``report.html`` shows), then
   :func:`exodesign.report.optimize_report.write_run_folder` (files only);
 * :func:`optimize_into` — both, for a run folder that may be fresh or resumed;
 * :func:`report_from_run_dir` — the results of a run folder rebuilt from its storage
@@ -14,9 +15,12 @@ Every file of a run folder is named and read by :class:`exodesign.optimize.run_f
 """
 from __future__ import annotations
 
+from dataclasses import replace
+
 from .errors import InputError
 from .optimize.results import analyse_run
 from .optimize.run_folder import RunFolder
+from .optimize.views import run_views
 from .report.optimize_report import write_run_folder
 
 __all__ = ["search", "report_run", "optimize_into", "report_from_run_dir", "height_problem"]
@@ -47,6 +51,8 @@ def report_run(run_dir, study, problem, optuna_study, *, study_path=None, make_f
     ``record``: ``seed``, ``storage_url``, ``command``, ``status``, ``wall_time_s``,
     ``extra_metadata`` for ``metadata.json`` (see ``write_run_folder``)."""
     analysis = analyse_run(study, problem, optuna_study, figures=make_figures)
+    if make_figures:                             # what report.html shows (computed, no files)
+        analysis = replace(analysis, views=run_views(analysis))
     return write_run_folder(run_dir, analysis, study_path=study_path, make_figures=make_figures, **record)
 
 

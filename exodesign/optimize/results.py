@@ -313,6 +313,8 @@ class RunAnalysis:
     hypervolume : dict set name → hypervolume record (``hypervolume.json``)
     counts : dict trial state → count (+ total, feasible) ; workers : list of worker records
     warnings : list[str]
+    views : dict or None — what ``report.html`` shows (:func:`exodesign.optimize.views.run_views`);
+        set by the run workflow (``runs.report_run``) when figures are made, None otherwise
     """
 
     study: Study
@@ -342,6 +344,7 @@ class RunAnalysis:
     counts: dict
     workers: list
     warnings: list
+    views: dict | None = None
 
     @property
     def any_feasible(self) -> bool:

@@ -23,7 +23,7 @@ from .storage import recorded_storage_url, shown_url, stored_url
 RUN_FILES = ("study.journal", "study.journal.lock", "run.json", "study.resolved.yaml", "metadata.json",
              "trials.parquet", "pareto_walking.csv", "pareto_running.csv", "pareto_both.csv", "hypervolume.json",
              "design_check.csv", "polished.csv", "sizes.csv", "margins.csv", "tolerances.csv", "pneumatics.csv", "report.md",
-             "sweep_height.json")
+             "report.html", "sweep_height.json")
 _DESIGN = re.compile(r"^(?:(?:walking|running|both|least_infeasible|polished)_\d+|recommended)\.yaml$")
 _FIGURE = re.compile(r"^(?:pareto_|recommended_|least_infeasible_|convergence)[A-Za-z0-9_.-]*\.(?:png|pdf)$")
 

@@ -8,10 +8,9 @@ from __future__ import annotations
 import matplotlib.pyplot as plt
 import numpy as np
 
-from ..anthropometry import segment_lengths
 from ..geometry import JOINTS, MUSCLE_NAMES
 from ..kinematics import design_tendon_lengths
-from ..reference import pose
+from ..optimize.views import stick_pose
 
 MUSCLE_COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b")
 JOINT_LABELS = {"hip": "hip flexion", "knee": "knee flexion", "ankle": "ankle dorsiflexion"}
@@ -25,13 +24,15 @@ def _band(ax, x, y, color, label, ls="-"):
     ax.fill_between(x, m - s, m + s, color=color, alpha=0.18, lw=0)
 
 
-def joint_and_length_change(kin, gait, gait_name: str, design_index: int = 0):
+def joint_and_length_change(kin, gait, gait_name: str, design_index: int = 0, limits=None):
     """Fig. 5/6 style: per joint, the joint angle [deg] and the pair's length change ε [%].
 
     Parameters
     ----------
     kin : Kinematics [B, S, T, 6]
     gait : GaitSet (S subjects, T samples)
+    limits : (max contraction [6], max stretch [6]) fractions of rest length, or None: the McKibben
+        limits drawn as lines at ε = −max contraction and ε = +max stretch
     """
     x = 100.0 * np.asarray(gait.phase)
     eps = 100.0 * kin.length_change[design_index]           # [S, T, 6] %
@@ -44,6 +45,17 @@ def joint_and_length_change(kin, gait, gait_name: str, design_index: int = 0):
         for m in (2 * j, 2 * j + 1):
             _band(ax2, x, eps[:, :, m], MUSCLE_COLORS[m], f"muscle {m + 1} ({MUSCLE_NAMES[m].replace('_', ' ')})")
         ax2.axhline(0.0, color="0.6", lw=0.8)
+        if limits is not None:
+            for m in (2 * j, 2 * j + 1):
+                same = np.isclose(limits[0][2 * j], limits[0][2 * j + 1]) and np.isclose(limits[1][2 * j], limits[1][2 * j + 1])
+                if same and m == 2 * j + 1:
+                    break
+                color = "#c62828" if same else MUSCLE_COLORS[m]
+                who = "" if same else f" {m + 1}"
+                ax2.axhline(-100.0 * limits[0][m], color=color, lw=1.0, ls=(0, (4, 2)),
+                            label=f"max contraction{who} −{100 * limits[0][m]:.0f} %")
+                ax2.axhline(100.0 * limits[1][m], color=color, lw=1.0, ls=(0, (1, 1.5)),
+                            label=f"max stretch{who} +{100 * limits[1][m]:.0f} %")
         ax2.set_ylabel("length change ε [% of rest length]")
         h1, l1 = ax.get_legend_handles_labels()
         h2, l2 = ax2.get_legend_handles_labels()
@@ -83,18 +95,6 @@ def velocities(results: dict, design_index: int = 0):
     return fig
 
 
-def _split_path(xy, tendon_length):
-    """Split a polyline [N, 2] into the muscle part (from the origin) and the tendon (the last
-    ``tendon_length`` metres, toward the insertion)."""
-    seg = np.diff(xy, axis=0)
-    cum = np.concatenate([[0.0], np.cumsum(np.hypot(seg[:, 0], seg[:, 1]))])
-    cut = max(cum[-1] - max(tendon_length, 0.0), 0.0)
-    k = min(int(np.searchsorted(cum, cut, side="right")) - 1, len(seg) - 1)
-    frac = (cut - cum[k]) / (cum[k + 1] - cum[k]) if cum[k + 1] > cum[k] else 0.0
-    point = xy[k] + frac * seg[k]
-    return np.vstack([xy[: k + 1], point]), np.vstack([point, xy[k + 1:]])
-
-
 def stick_figure(design, height: float, angles, phases=(0.0, 0.15, 0.3, 0.45, 0.6, 0.75, 0.9),
                  phase_grid=None, title: str = ""):
     """Leg, exoskeleton attachments and muscle paths at several phases of one cycle.
@@ -110,27 +110,19 @@ def stick_figure(design, height: float, angles, phases=(0.0, 0.15, 0.3, 0.45, 0.
     angles = np.asarray(angles, float)
     T = angles.shape[0]
     grid = np.linspace(0.0, 1.0, T) if phase_grid is None else np.asarray(phase_grid)
-    seg = segment_lengths(height)
     tendons = design_tendon_lengths(design, height)
     spacing = 0.55 * height * 0.6
     fig, ax = plt.subplots(figsize=(1.6 * len(phases) + 1.5, 4.6), constrained_layout=True)
     for k, ph in enumerate(phases):
         q = np.array([np.interp(ph, grid, angles[:, j]) for j in range(3)])
-        p = pose(design, height, q)
+        p = stick_pose(design, height, q, tendons)
         dx = k * spacing
-        A, K, N = (p["joints"][n][0] for n in ("hip", "knee", "ankle"))
-        phi_f = q[0] - q[1] + q[2]
-        rot = np.array([[np.cos(phi_f), -np.sin(phi_f)], [np.sin(phi_f), np.cos(phi_f)]])
-        heel = N + rot @ np.array([-0.25 * float(seg.foot_length), -float(seg.ankle_height)])
-        toe = N + rot @ np.array([0.75 * float(seg.foot_length), -float(seg.ankle_height)])
-        pelvis = [pt[0] for m in p["muscles"][:2] for pt in m[:1]]
+        A, K, N, heel, toe, pelvis = p["hip"], p["knee"], p["ankle"], p["heel"], p["toe"], p["pelvis"]
         xs = [A, K, N]
         ax.plot([v[0] + dx for v in xs], [v[1] for v in xs], "-", color="0.2", lw=3, solid_capstyle="round")
         ax.plot([N[0] + dx, heel[0] + dx, toe[0] + dx, N[0] + dx], [N[1], heel[1], toe[1], N[1]], "-", color="0.2", lw=2)
         ax.plot([pelvis[0][0] + dx, A[0] + dx, pelvis[1][0] + dx], [pelvis[0][1], A[1], pelvis[1][1]], "-", color="0.45", lw=2)
-        for m, pts in enumerate(p["muscles"]):
-            xy = np.array([pt[0] for pt in pts])
-            muscle, tendon = _split_path(xy, float(tendons[m]))
+        for m, (xy, muscle, tendon) in enumerate(zip(p["points"], p["muscle"], p["tendon"])):
             ax.plot(muscle[:, 0] + dx, muscle[:, 1], "-", color=MUSCLE_COLORS[m], lw=3.2, alpha=0.85,
                     solid_capstyle="butt", label=f"{m + 1} {MUSCLE_NAMES[m].replace('_', ' ')}" if k == 0 else None)
             ax.plot(tendon[:, 0] + dx, tendon[:, 1], "-", color=MUSCLE_COLORS[m], lw=0.9)

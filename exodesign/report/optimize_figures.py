@@ -73,3 +73,69 @@ def objective_history(table, a: str, front=None, knee_number=None, title: str = 
     ax.legend(fontsize=7)
     ax.set_title(title or f"{a} over the run", fontsize=10)
     return fig
+
+
+def _zoom(v, margin: float = 0.15):
+    v = np.asarray(v, dtype=np.float64)
+    v = v[np.isfinite(v)]
+    lo, hi = float(v.min()), float(v.max())
+    span = hi - lo if hi > lo else max(abs(hi) * 0.05, 1e-9)
+    return lo - margin * span, hi + margin * span
+
+
+def front_zoomed(table, objectives, front, knee_number=None, title: str = ""):
+    """Every objective pair, each axis ranged to the members of ``front`` (the Pareto set) with a
+    15 % margin: the front readable however many trials the run has. Trials inside the view are
+    drawn faded (infeasible grey, feasible blue), the front orange, the recommended design a star."""
+    from itertools import combinations
+
+    pairs = list(combinations(objectives, 2))
+    n = len(pairs)
+    cols = min(n, 3)
+    rows = -(-n // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.6 * cols, 3.9 * rows), constrained_layout=True, squeeze=False)
+    feas = table["feasible"].astype(bool).to_numpy()
+    for ax, (a, b) in zip(axes.ravel(), pairs):
+        xa, xb = display_values(table, a), display_values(table, b)
+        ax.scatter(xa[~feas], xb[~feas], s=8, color="0.6", alpha=0.3, lw=0, label="infeasible")
+        ax.scatter(xa[feas], xb[feas], s=14, color="#1f77b4", alpha=0.5, lw=0, label="feasible")
+        fa, fb = display_values(front, a), display_values(front, b)
+        ax.scatter(fa, fb, s=46, color="#ff7f0e", edgecolor="k", lw=0.6, zorder=4,
+                   label=f"Pareto set, all objectives ({len(front)})")
+        if knee_number is not None:
+            k = front[front["number"] == knee_number]
+            if len(k):
+                ax.scatter(display_values(k, a), display_values(k, b), s=180, marker="*", color="#d62728",
+                           edgecolor="k", lw=0.6, zorder=5, label=f"recommended (trial {knee_number})")
+        ax.set_xlim(*_zoom(fa))
+        ax.set_ylim(*_zoom(fb))
+        ax.set_xlabel(DISPLAY[a][1], fontsize=8)
+        ax.set_ylabel(DISPLAY[b][1], fontsize=8)
+        ax.grid(alpha=0.3)
+    for ax in axes.ravel()[n:]:
+        ax.axis("off")
+    axes.ravel()[0].legend(fontsize=7, framealpha=0.85)
+    fig.suptitle(title or f"The front zoomed: {len(front)} Pareto designs of {len(table)} complete trials "
+                          "(axes ranged to the Pareto set)", fontsize=10)
+    return fig
+
+
+def convergence(histories: dict, units: dict | None = None, title: str = ""):
+    """Hypervolume of the feasible front per generation (``optimize.views.hypervolume_history``),
+    one panel per Pareto set, with the number of front designs on a second axis."""
+    names = [k for k, h in histories.items() if len(h)]
+    fig, axes = plt.subplots(max(len(names), 1), 1, figsize=(6.4, 2.4 * max(len(names), 1) + 0.6), sharex=True,
+                             constrained_layout=True, squeeze=False)
+    for ax, name in zip(axes[:, 0], names):
+        h = histories[name]
+        ax.plot(h["generation"], h["hypervolume"], "o-", ms=3, color="#2ca02c", label="hypervolume")
+        ax.set_ylabel(f"{name} [{(units or {}).get(name, '')}]", fontsize=8)
+        ax.grid(alpha=0.3)
+        ax2 = ax.twinx()
+        ax2.step(h["generation"], h["n_front"], where="post", color="0.5", lw=1, label="front designs")
+        ax2.set_ylabel("front designs", fontsize=8)
+        ax.set_ylim(bottom=0)
+    axes[-1, 0].set_xlabel("generation")
+    fig.suptitle(title or "Convergence: hypervolume of the feasible front after each generation (minimised form, "
+                          "pareto.REFERENCE_POINT)", fontsize=9)
+    return fig

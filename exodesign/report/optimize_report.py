@@ -20,9 +20,11 @@ import pandas as pd
 from ..files import atomic_directory, atomic_write, read_json, write_csv, write_json, write_text
 from ..geometry import MUSCLE_NAMES
 from ..optimize import pareto as P
-from ..optimize.results import REPRODUCTION_TOL, design_file_name
+from ..optimize.results import REPRODUCTION_TOL, design_file_name, design_limits
 from ..optimize.run_folder import is_run_design_file, is_run_figure_file, write_resolved_study
 from ..optimize.storage import SEED_DERIVATION, stored_url
+from ..optimize.views import hypervolume_history
+from .html_report import write_report_html
 from .markdown import fmt_mm, fmt_num, fmt_pct, md_table, objective_header, objective_text, save_fig
 from .output import package_versions
 from .pneumatics_report import pneumatics_markdown, pressure_figure, template_gaits
@@ -142,6 +144,8 @@ def write_run_folder(run_dir, analysis, *, study_path=None, seed=None, storage_u
     if make_figures:
         fig_files = _write_figures(run_dir, a)
     files += fig_files
+    if a.views is not None:                       # the interactive page (views: runs.report_run, with figures)
+        files.append(write_report_html(run_dir, a, a.views))
 
     # ---- study + metadata ---------------------------------------------------------------------------
     study_dir = None if study_path is None else Path(study_path).resolve().parent
@@ -316,12 +320,20 @@ def _write_figures(run_dir: Path, a) -> list[str]:
             fig = OF.pareto_pair(table, x, y, both.trials, knee,
                                  title=f"{x} vs {y}: {len(table)} complete trials")
             out += save_fig(fig, tmp, f"pareto_{x}__{y}")
+        if len(objs) > 1 and len(both):
+            out += save_fig(OF.front_zoomed(table, objs, both.trials, knee), tmp, "pareto_front")
+        hist = (a.views or {}).get("hypervolume_history") or {n: hypervolume_history(table, s.objectives)
+                                                               for n, s in a.sets.items()}
+        if any(len(h) for h in hist.values()):
+            out += save_fig(OF.convergence(hist, {n: v["units"] for n, v in a.hypervolume.items()}), tmp, "convergence")
         if a.figure_design is not None:
             design, result = a.figure_design
             prefix = "recommended" if rec["feasible"] else "least_infeasible"
             names = {"walking": "fig5_walking", "running": "fig6_running"}
+            limits = design_limits(problem, [design])
             for g, r in result.gaits.items():
-                out += save_fig(figures.joint_and_length_change(r.kinematics, r.gait, g), tmp,
+                out += save_fig(figures.joint_and_length_change(r.kinematics, r.gait, g,
+                                                                limits=(limits[0][0], limits[1][0])), tmp,
                                 f"{prefix}_{names.get(g, 'fig_' + g)}")
                 h = float(np.mean(r.gait.height_m))
                 mean_cycle = np.asarray(r.gait.angles).mean(axis=0)
@@ -492,6 +504,12 @@ def _recommended_section(study, problem, table, rec, ev, row_of, design_files) -
     return s + "\n"
 
 
+def identical_sets(sets: dict) -> bool:
+    """Whether a run's (two or more, non-empty) Pareto sets hold the same trials."""
+    members = {tuple(sorted(int(n) for n in ps.trials["number"])) for ps in sets.values()}
+    return len(sets) > 1 and len(members) == 1 and all(len(ps) for ps in sets.values())
+
+
 def _report_md(study, problem, table, sets, least, ev, row_of, rec, hv, check, meta, fig_files, design_files,
                hold=None) -> str:
     c = meta["trials"]
@@ -537,12 +555,19 @@ def _report_md(study, problem, table, sets, least, ev, row_of, rec, hv, check, m
     s += ("Feasible trials not dominated in the set's objectives (minimisation; torque margin maximised). "
           "★ marks the knee point (closest to the utopia point after min–max normalising each objective "
           "over the set).\n\n")
-    for name, ps in sets.items():
-        s += f"### `{name}`: {', '.join(ps.objectives)} — {len(ps)} design{'' if len(ps) == 1 else 's'} (`pareto_{name}.csv`)\n\n"
-        if len(ps):
-            s += _pareto_table(ps, problem, ev, row_of, hold) + "\n"
-        else:
-            s += "Empty: no feasible trial.\n\n"
+    if identical_sets(sets):
+        ps = sets["both"]
+        s += (f"### {', '.join(f'`{n}`' for n in sets)}: identical — {len(ps)} design{'' if len(ps) == 1 else 's'}\n\n"
+              f"The {', '.join(sets)} Pareto sets hold the same designs (each in its `pareto_<set>.csv`); shown "
+              "once, ★ the knee point of `both`:\n\n")
+        s += _pareto_table(ps, problem, ev, row_of, hold) + "\n"
+    else:
+        for name, ps in sets.items():
+            s += f"### `{name}`: {', '.join(ps.objectives)} — {len(ps)} design{'' if len(ps) == 1 else 's'} (`pareto_{name}.csv`)\n\n"
+            if len(ps):
+                s += _pareto_table(ps, problem, ev, row_of, hold) + "\n"
+            else:
+                s += "Empty: no feasible trial.\n\n"
     s += "### Hypervolume\n\n"
     rows = [[f"`{k}`", fmt_num(v["hypervolume"], 6), ", ".join(f"{o} {fmt_num(x)}" for o, x in v["reference_point_by_objective"].items()),
              f"{v['n_points_better_than_reference']} / {v['n_points']}", v["units"]] for k, v in hv.items()]
@@ -588,6 +613,10 @@ def _report_md(study, problem, table, sets, least, ev, row_of, rec, hv, check, m
         s += "## Figures\n\n" + "".join(f"- `{f}`\n" for f in fig_files if f.endswith(".png")) + "\n"
         pngs = [f for f in fig_files if f.endswith(".png")]
         s += "".join(f"![{Path(f).stem}]({f})\n" for f in pngs) + "\n"
+    if "report.html" in meta["files"]:
+        s += ("## Interactive page\n\n`report.html` (one file, works offline): the front zoomed, parallel "
+              "coordinates, hypervolume per generation and every Pareto design's stick figure, curves, fit and "
+              "export command; click a design to select it.\n\n")
     s += "## Files\n\n" + "".join(f"- `{f}`\n" for f in meta["files"] if not f.startswith(("designs/", "figures/")))
     s += "- `designs/` (one YAML per design of each Pareto set), `figures/` (PNG + PDF)\n"
     s += "\nColumns and units: `docs/optimize_report.md`.\n"

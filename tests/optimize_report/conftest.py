@@ -10,14 +10,25 @@ from exodesign.runs import report_run
 from .helpers import fill, make_problem, make_study
 
 
+#: One study, problem and run per test process: tests/report_html uses these fixtures too, and a
+#: fixture defined in two folders' conftest files would otherwise be built once for each.
+_ONCE: dict = {}
+
+
+def _once(key, make):
+    if key not in _ONCE:
+        _ONCE[key] = make()
+    return _ONCE[key]
+
+
 @pytest.fixture(scope="session")
 def tiny_study():
-    return make_study()
+    return _once("study", make_study)
 
 
 @pytest.fixture(scope="session")
 def tiny_problem(tiny_study):
-    return make_problem(tiny_study)
+    return _once("problem", lambda: make_problem(tiny_study))
 
 
 class Run:
@@ -30,6 +41,10 @@ class Run:
 
 @pytest.fixture(scope="session")
 def run(tmp_path_factory, tiny_study, tiny_problem):
+    return _once("run", lambda: _make_run(tmp_path_factory, tiny_study, tiny_problem))
+
+
+def _make_run(tmp_path_factory, tiny_study, tiny_problem):
     folder = tmp_path_factory.mktemp("run") / "tiny"
     folder.mkdir()
     journal = folder / "journal.log"

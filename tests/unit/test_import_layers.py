@@ -24,7 +24,7 @@ FLOORS = (
     ("study",),
     ("engines", "optimize"),
     ("sizes",),
-    ("optimize.results", "optimize.run_folder"),
+    ("optimize.results", "optimize.run_folder", "optimize.views"),
     ("report",),
     ("runs", "sweep"),
     ("export",),

@@ -1,0 +1,692 @@
+"""``report.html``: the interactive results page of a run folder, one self-contained file.
+
+:func:`write_report_html` writes what :func:`exodesign.optimize.results.analyse_run` and
+:func:`exodesign.optimize.views.run_views` computed (SI inside; this module converts to the
+display units, each labelled: objectives as in ``markdown.DISPLAY``, length changes in % of rest
+length, margins in percentage points, lengths in mm, heights in cm, angles in degrees). Plotly's
+JavaScript is embedded (``plotly.offline.get_plotlyjs``): the page needs no network.
+
+The page: the front zoomed (each objective pair and a 3-D view; dominated and infeasible trials
+faded, hidden by a toggle or a legend click), parallel coordinates of objectives and design
+variables (brushing), hypervolume per generation, the table of the Pareto designs; a click on a
+design (a point or a table row; shift-click adds up to three side by side) selects it everywhere:
+its animated stick figure, length-change curves with the McKibben limits, velocity curves, fit
+per wearer, margins and the ``exodesign export`` command. ``<body data-selected-trial>`` holds the
+selected trial (``data-selected-design``: its key, ``data-compare``: every key shown).
+"""
+from __future__ import annotations
+
+import html
+import json
+import shlex
+from itertools import combinations
+from pathlib import Path
+
+import numpy as np
+
+from ..files import write_text
+from ..geometry import MUSCLE_NAMES
+from ..optimize import pareto as P
+from .figures import MUSCLE_COLORS
+from .markdown import DISPLAY, objective_text
+
+#: The page's file name in a run folder.
+REPORT_HTML = "report.html"
+#: Colours of the up to three designs shown side by side (first: the selected one).
+SLOT_COLORS = ("#d62728", "#9467bd", "#17becf")
+#: Infeasible trials drawn at most in the parallel coordinates (every feasible trial is).
+PARCOORDS_INFEASIBLE = 1000
+#: Margin around the Pareto points of the zoomed front, as a share of their span.
+ZOOM_MARGIN = 0.15
+
+
+# ---- numbers for the page -------------------------------------------------------------------------
+def _r(x, nd: int):
+    """``x`` rounded to ``nd`` decimals as nested lists (NaN/inf → None)."""
+    a = np.round(np.asarray(x, dtype=np.float64), nd)
+    if a.ndim == 0:
+        return float(a) if np.isfinite(a) else None
+    return [_r(v, nd) for v in a] if a.ndim > 1 else [float(v) if np.isfinite(v) else None for v in a]
+
+
+def _mm(x):
+    """Positions or lengths [m] → mm, 0.1 mm."""
+    return _r(1000.0 * np.asarray(x, dtype=np.float64), 1)
+
+
+def _zoom(values, margin: float = ZOOM_MARGIN):
+    """An axis range around ``values`` (the Pareto points) with ``margin`` of their span on each side."""
+    v = np.asarray([x for x in values if x is not None and np.isfinite(x)], dtype=np.float64)
+    if not len(v):
+        return None
+    lo, hi = float(v.min()), float(v.max())
+    span = hi - lo if hi > lo else max(abs(hi) * 0.05, 1e-9)
+    return [lo - margin * span, hi + margin * span]
+
+
+def _objective_values(table, name: str) -> np.ndarray:
+    return DISPLAY[name][0] * table[P.OBJECTIVE_COLUMNS[name]].to_numpy(dtype=np.float64)
+
+
+def _key(k) -> str:
+    return str(k)
+
+
+# ---- the designs as the page shows them -----------------------------------------------------------
+def _export_command(run_dir: Path, key) -> str:
+    rd = run_dir.as_posix()
+    stem = "recommended" if key == "recommended" else f"trial_{key}"
+    return (f"exodesign export {shlex.quote(rd)} --design {key} --format mjcf "
+            f"--out {shlex.quote(rd + '/' + stem + '.xml')}")
+
+
+def _fit_html(view, wearers, gaits) -> str:
+    c = view["fit_counts"]
+    s = f"<p>Fits <b>{c['searched'][0]} of {c['searched'][1]}</b> searched wearers"
+    if c["held_out"][1]:
+        s += f" and <b>{c['held_out'][0]} of {c['held_out'][1]}</b> held-out wearers"
+    if c["outside_range"]:
+        s += f" ({c['outside_range']} outside its height range belong to other sizes)"
+    s += ". Smallest margin: limit − the wearer's worst value, percentage points.</p>"
+    s += ("<div class='scroll'><table class='fit'><thead><tr><th>gait</th><th>wearer</th><th>height [cm]</th>"
+          "<th>set</th><th>fits</th><th>smallest margin [points]</th><th>at</th></tr></thead><tbody>")
+    for g in gaits:
+        w, f = wearers[g], view["fit"][g]
+        order = np.argsort(np.asarray(f["worst_margin"], float), kind="stable")
+        for i in order:
+            fits = f["fits"][i]
+            cell = "other size" if fits is None else ("✓" if fits else "✗")
+            cls = "" if fits is None else (" class='ok'" if fits else " class='bad'")
+            s += (f"<tr><td>{g}</td><td>{html.escape(str(w['subject_id'][i]))}</td>"
+                  f"<td>{100 * w['height_m'][i]:.1f}</td><td>{'held out' if w['held_out'][i] else 'searched'}</td>"
+                  f"<td{cls}>{cell}</td><td>{100 * f['worst_margin'][i]:.2f}</td><td>{html.escape(f['worst'][i])}</td></tr>")
+    return s + "</tbody></table></div>"
+
+
+def _margins_html(view) -> str:
+    s = ("<table class='margins'><thead><tr><th>muscle</th><th>size</th><th>rest length [mm]</th>"
+         "<th>max contraction / limit [%]</th><th>margin [points]</th><th>max stretch / limit [%]</th>"
+         "<th>margin [points]</th><th>worst wearer (contraction / stretch)</th></tr></thead><tbody>")
+    for m, r in enumerate(view["margins"]):
+        def pts(v):
+            return f"<td class='{'bad' if v < 0 else 'ok'}'>{100 * v:.2f}</td>"
+        s += (f"<tr><td>{html.escape(str(r['muscle']))}</td><td>{view['sizes'][m] or '–'}</td>"
+              f"<td>{1000 * view['rest_length_m'][m]:.1f}</td>"
+              f"<td>{100 * r['max_contraction']:.1f} / {100 * r['contraction_limit']:.0f}</td>{pts(r['contraction_margin'])}"
+              f"<td>{100 * r['max_stretch']:.1f} / {100 * r['stretch_limit']:.0f}</td>{pts(r['stretch_margin'])}"
+              f"<td>{html.escape(str(r['worst_contraction_subject']))} / "
+              f"{html.escape(str(r['worst_stretch_subject']))}</td></tr>")
+    return s + "</tbody></table>"
+
+
+def _page_design(run_dir: Path, key, view, views, trial: int, label: str, kind: str, objectives: list) -> dict:
+    st = {}
+    for g, s in view["stick"].items():
+        st[g] = {n: _mm(s[n]) for n in ("hip", "knee", "ankle", "heel", "toe", "pelvis")}
+        for n in ("points", "muscle", "tendon"):
+            st[g][n] = [[_mm(part) for part in frame] for frame in s[n]]
+        st[g]["eps"] = _r(100.0 * np.asarray(s["length_change"]), 2)
+    curves = {}
+    for g, c in view["curves"].items():
+        curves[g] = {"n": int(c["n_subjects"]),
+                     "eps": {k: _r(100.0 * np.asarray(c["length_change"][k]).T, 2) for k in ("mean", "low", "high")},
+                     "vel": {k: _r(np.asarray(c["velocity"][k]).T, 4) for k in ("mean", "low", "high")}}
+    lim = view["limits"]
+    margins = view["margins"]
+    return {
+        "key": _key(key), "trial": int(trial), "label": label, "kind": kind, "objectives": objectives,
+        "export": _export_command(run_dir, key), "sizes": view["sizes"],
+        "limits": {"contraction": _r(100 * lim["max_contraction"], 2), "stretch": _r(100 * lim["max_stretch"], 2),
+                   "sizing_contraction": _r(100 * lim["sizing_contraction"], 2),
+                   "sizing_stretch": _r(100 * lim["sizing_stretch"], 2)},
+        "height_range_cm": None if view["height_range_m"] is None else _r(100 * np.asarray(view["height_range_m"]), 1),
+        "stick": st, "curves": curves,
+        "fit_counts": view["fit_counts"],
+        "min_margin": [min((r["contraction_margin"] for r in margins), default=None),
+                       min((r["stretch_margin"] for r in margins), default=None)],
+        "fit_html": _fit_html(view, views["wearers"], views["gaits"]), "margins_html": _margins_html(view),
+    }
+
+
+def _stick_bounds(designs: dict) -> list:
+    """[xmin, xmax, zmin, zmax] mm over every frame of every design shown."""
+    xs, zs = [], []
+    for d in designs.values():
+        for s in d["stick"].values():
+            for n in ("hip", "knee", "ankle", "heel", "toe"):
+                a = np.asarray(s[n], float)
+                xs.append(a[:, 0])
+                zs.append(a[:, 1])
+            for frame in s["points"]:
+                for part in frame:
+                    a = np.asarray(part, float)
+                    xs.append(a[:, 0])
+                    zs.append(a[:, 1])
+    if not xs:
+        return [-500.0, 500.0, -1000.0, 200.0]
+    x, z = np.concatenate(xs), np.concatenate(zs)
+    return [float(x.min()) - 40, float(x.max()) + 40, float(z.min()) - 40, float(z.max()) + 40]
+
+
+# ---- figures (Plotly, built here, drawn by the page) -----------------------------------------------
+def _front_traces(table, dims, pareto_mask, keys, rec_row, three_d: bool, set_label: str, view=None,
+                  rec_label: str = "recommended"):
+    """Traces: infeasible, feasible dominated, the Pareto set, the recommended design and (3-D) the
+    selection; the 2-D plots mark the selection with shapes. ``view``: the axis ranges shown; of the
+    faded trials only those within one view-width of it are drawn (the rest could not be seen)."""
+    feas = table["feasible"].to_numpy(dtype=bool)
+    vals = [_objective_values(table, d) for d in dims]
+    number = table["number"].to_numpy()
+    kind = "scatter3d" if three_d else "scatter"
+    rec_key = "recommended" if rec_label == "recommended" else (str(int(number[rec_row][0])) if rec_row is not None else "")
+    near = np.ones(len(table), dtype=bool)
+    if view is not None:
+        for v, (lo, hi) in zip(vals, view):
+            near &= (v >= lo - (hi - lo)) & (v <= hi + (hi - lo))
+
+    def trace(mask, name, marker, custom=None, hover="trial %{text}"):
+        t = {"type": kind, "mode": "markers", "name": name, "marker": marker,
+             "text": [str(int(n)) for n in number[mask]], "hovertemplate": hover + "<extra>" + name + "</extra>"}
+        for ax, v in zip("xyz", vals):
+            t[ax] = _r(v[mask], 6)
+        if custom is not None:
+            t["customdata"] = custom
+        return t
+
+    def faded(mask, what):
+        shown = int((mask & near).sum())
+        return f"{what} ({int(mask.sum())}" + (f"; {shown} near the front drawn)" if shown < mask.sum() else ")")
+
+    small = 3 if three_d else 5
+    dominated = feas & ~pareto_mask
+    out = [trace(~feas & near, faded(~feas, "infeasible"), {"size": small, "color": "#9a9a9a", "opacity": 0.25}),
+           trace(dominated & near, faded(dominated, "feasible, dominated"),
+                 {"size": small + 1, "color": "#1f77b4", "opacity": 0.35}),
+           trace(pareto_mask, f"{set_label} ({int(pareto_mask.sum())})",
+                 {"size": 7 if three_d else 10, "color": "#ff7f0e", "line": {"width": 1, "color": "#333"}},
+                 custom=keys, hover="trial %{text} (click: select, shift-click: compare)")]
+    if rec_row is not None:
+        t = trace(rec_row, rec_label, {"size": 9 if three_d else 18, "symbol": "diamond" if three_d else "star",
+                                       "color": "#ffd700", "line": {"width": 1, "color": "#000"}},
+                  custom=[rec_key], hover=rec_label + " (trial %{text})")
+        out.append(t)
+    if three_d:
+        sel = {"type": kind, "mode": "markers", "name": "selected", "hoverinfo": "skip",
+               "marker": {"size": 12, "color": list(SLOT_COLORS[:1]), "symbol": "circle-open"}, "x": [], "y": [], "z": []}
+        out.append(sel)
+    return out
+
+
+def _front_figures(table, objectives, both_rows, rec_trial, set_label: str, rec_label: str = "recommended"):
+    """The 2-D projections of each objective pair and, with three or more objectives, a 3-D view,
+    each zoomed to the designs shown (``both_rows``)."""
+    numbers = set(int(n) for n in both_rows["number"])
+    pareto = table["number"].isin(numbers).to_numpy()
+    keys = [str(int(n)) for n in table["number"].to_numpy()[pareto]]      # customdata: the design keys
+    rec_row = (table["number"] == rec_trial).to_numpy() if rec_trial is not None else None
+    if rec_row is not None and not rec_row.any():
+        rec_row = None
+    figs = []
+    zoom_of = {o: _zoom(_objective_values(both_rows, o)) for o in objectives} if len(both_rows) else {}
+    for a, b in combinations(objectives, 2):
+        xaxis: dict = {"title": {"text": DISPLAY[a][1]}}
+        yaxis: dict = {"title": {"text": DISPLAY[b][1]}}
+        layout = {"xaxis": xaxis, "yaxis": yaxis,
+                  "margin": {"l": 70, "r": 10, "t": 30, "b": 40}, "height": 470, "template": "plotly_white",
+                  "legend": {"font": {"size": 10}, "orientation": "h", "y": -0.22, "yanchor": "top"},
+                  "hovermode": "closest", "title": {"text": f"{a} vs {b}", "font": {"size": 13}}}
+        if zoom_of:
+            xaxis["range"], yaxis["range"] = zoom_of[a], zoom_of[b]
+        view = [zoom_of[a], zoom_of[b]] if zoom_of else None
+        figs.append({"dims": [a, b], "data": _front_traces(table, (a, b), pareto, keys, rec_row, False, set_label, view,
+                                                            rec_label),
+                     "layout": layout})
+    three = None
+    if len(objectives) >= 3:
+        dims = tuple(objectives[:3])
+        scene = {ax + "axis": {"title": {"text": DISPLAY[o][2]}, **({"range": zoom_of[o]} if zoom_of else {})}
+                 for ax, o in zip("xyz", dims)}
+        view = [zoom_of[o] for o in dims] if zoom_of else None
+        three = {"dims": list(dims), "data": _front_traces(table, dims, pareto, keys, rec_row, True, set_label, view,
+                                                           rec_label),
+                 "layout": {"scene": scene, "height": 520, "margin": {"l": 0, "r": 0, "t": 30, "b": 0},
+                            "template": "plotly_white", "legend": {"font": {"size": 10}},
+                            "title": {"text": " vs ".join(dims) + " (zoomed to the Pareto set)", "font": {"size": 13}}}}
+    return figs, three
+
+
+def _parcoords(table, problem, both_rows) -> tuple[dict, str]:
+    """Parallel coordinates of objectives (display units) and design variables (mm), the Pareto set
+    on top; every feasible trial, and at most ``PARCOORDS_INFEASIBLE`` infeasible ones (evenly
+    spaced by trial number: WebGL in software draws 5,000 lines in about 10 s). Returns the figure
+    and a sentence saying what is drawn."""
+    space = problem.space
+    feas = table["feasible"].to_numpy(dtype=bool)
+    pareto = table["number"].isin(set(int(n) for n in both_rows["number"])).to_numpy()
+    cat = np.where(pareto, 2, np.where(feas, 1, 0))
+    bad = np.flatnonzero(cat == 0)
+    keep = np.ones(len(table), dtype=bool)
+    if len(bad) > PARCOORDS_INFEASIBLE:
+        keep[bad] = False
+        keep[bad[np.unique(np.linspace(0, len(bad) - 1, PARCOORDS_INFEASIBLE).round().astype(int))]] = True
+    n_bad = int((keep & (cat == 0)).sum())
+    said = (f"{int((cat > 0).sum())} feasible and {n_bad} of {len(bad)} infeasible trials"
+            + (" (evenly spaced by trial number)" if n_bad < len(bad) else ""))
+    order = np.flatnonzero(keep)[np.argsort(cat[keep], kind="stable")]
+    t = table.iloc[order]
+    dims = []
+    for o in problem.objective_names:
+        v = _objective_values(t, o)
+        dims.append({"label": DISPLAY[o][2], "values": _r(v, 5)})
+    for n in space.names:
+        dims.append({"label": f"{n} [mm]", "values": _mm(t[n].to_numpy(dtype=np.float64))})
+    for n, (_, choices) in zip(space.size_names, space.size_choices):
+        idx = [list(choices).index(str(v)) if str(v) in choices else -1 for v in t[n]]
+        dims.append({"label": n, "values": idx, "tickvals": list(range(len(choices))), "ticktext": list(choices)})
+    data = [{"type": "parcoords", "dimensions": dims, "labelangle": -30, "labelside": "top",
+             "labelfont": {"size": 10}, "tickfont": {"size": 9},
+             "line": {"color": [int(c) for c in cat[order]], "cmin": 0, "cmax": 2, "showscale": False,
+                      "colorscale": [[0, "#c9c9c9"], [0.5, "#6fa8dc"], [1, "#ff7f0e"]]}}]
+    return {"data": data, "layout": {"height": 460, "margin": {"l": 60, "r": 160, "t": 150, "b": 30},
+                                     "template": "plotly_white"}}, said
+
+
+def _hypervolume_figure(views, hv) -> dict:
+    hist = views.get("hypervolume_history") or {}
+    names = [n for n in hist if len(hist[n])]
+    data, layout = [], {"height": 150 + 170 * max(len(names), 1), "template": "plotly_white", "showlegend": True,
+                        "margin": {"l": 80, "r": 60, "t": 20, "b": 50},
+                        "grid": {"rows": max(len(names), 1), "columns": 1, "pattern": "independent"}}
+    for i, name in enumerate(names):
+        h = hist[name]
+        ax = "" if i == 0 else str(i + 1)
+        data.append({"type": "scatter", "mode": "lines+markers", "name": f"{name}: hypervolume",
+                     "x": [int(g) for g in h["generation"]], "y": [float(f"{v:.6g}") for v in h["hypervolume"]],
+                     "xaxis": "x" + ax, "yaxis": "y" + ax, "customdata": [int(n) for n in h["n_front"]],
+                     "text": [int(n) for n in h["n_trials"]],
+                     "hovertemplate": "generation %{x}: %{y:.4g} (%{customdata} on the front, %{text} trials)"})
+        units = hv.get(name, {}).get("units", "")
+        layout["yaxis" + ax] = {"title": {"text": f"{name} [{units}]", "font": {"size": 11}}, "rangemode": "tozero"}
+        layout["xaxis" + ax] = {"title": {"text": "generation" if i == len(names) - 1 else ""}}
+    return {"data": data, "layout": layout}
+
+
+# ---- the page --------------------------------------------------------------------------------------
+def _pareto_table_html(analysis, page_designs: dict, order: list) -> str:
+    problem = analysis.problem
+    head = (["design"] + [DISPLAY[o][2] for o in problem.objective_names] + list(problem.space.size_names)
+            + ["Σ rest length [mm]", "smallest contraction margin [points]", "smallest stretch margin [points]",
+               "searched wearers fitted", "held-out wearers fitted"])
+    s = "<table id='pareto-table'><thead><tr>" + "".join(f"<th>{html.escape(h)}</th>" for h in head) + "</tr></thead><tbody>"
+    table = analysis.table.set_index("number")
+    for key in order:
+        d = page_designs[key]
+        r = table.loc[d["trial"]]
+        cells = [html.escape(d["label"])]
+        cells += [objective_text(o, float(r[P.OBJECTIVE_COLUMNS[o]])) for o in problem.objective_names]
+        cells += [html.escape(str(x)) for x in d["sizes_searched"]]
+        cells += [f"{d['rest_sum_mm']:.0f}"]
+        cells += ["–" if m is None else f"{100 * m:.2f}" for m in d["min_margin"]]
+        c = d["fit_counts"]
+        cells += [f"{c['searched'][0]} / {c['searched'][1]}",
+                  f"{c['held_out'][0]} / {c['held_out'][1]}" if c["held_out"][1] else "–"]
+        s += f"<tr data-key='{html.escape(key)}' data-trial='{d['trial']}'>" + "".join(f"<td>{c}</td>" for c in cells) + "</tr>"
+    return s + "</tbody></table>"
+
+
+def _summary_html(analysis) -> str:
+    a = analysis
+    c = a.counts
+    s = (f"<p>{c.get('complete', 0)} complete trials, <b>{c.get('feasible', 0)} feasible</b>; objectives "
+         + ", ".join(f"<code>{o}</code>" for o in a.problem.objective_names) + ".")
+    sets = {n: tuple(sorted(int(x) for x in ps.trials["number"])) for n, ps in a.sets.items()}
+    if len(sets) > 1 and len(set(sets.values())) == 1:
+        s += (f" The {', '.join(sets)} Pareto sets are identical ({len(next(iter(sets.values())))} designs); "
+              "the table shows them once.")
+    else:
+        s += " Pareto sets: " + ", ".join(f"{n} {len(v)}" for n, v in sets.items()) + " designs (the table shows <code>both</code>)."
+    rec = a.recommended
+    if rec is not None:
+        if rec["feasible"]:
+            rng = rec.get("height_range_m")
+            s += (f" Recommended: <b>trial {rec['trial']}</b>"
+                  + (f", sized for {100 * rng[0]:.1f}–{100 * rng[1]:.1f} cm" if rng else "") + ".")
+        else:
+            s += f" <b>No feasible design</b>: the least-infeasible trials are shown (trial {rec['trial']} first)."
+    return s + "</p>"
+
+
+def page_data(run_dir, analysis, views) -> tuple[dict, dict, str]:
+    """(data, figures, Pareto-table HTML) of the page: every number in display units."""
+    a = analysis
+    run_dir = Path(run_dir)
+    problem = a.problem
+    objectives = list(problem.objective_names)
+    table = a.table
+    set_name = views.get("set", "both")
+    rows = a.sets["both"].trials if set_name == "both" else a.least
+    rec = a.recommended
+    knee = a.sets["both"].knee_trial
+    tab = table.set_index("number")
+    designs, order = {}, []
+    for key, view in views["designs"].items():
+        if key == "recommended":
+            trial = int(a.answer.trial) if a.answer is not None else int(rec["trial"])
+            rng = view["height_range_m"]
+            label = (f"recommended (geometry of {a.answer.candidate_name if a.answer is not None else trial}"
+                     + (f", {100 * rng[0]:.0f}–{100 * rng[1]:.0f} cm" if rng else "") + ")")
+            kind = "recommended"
+        else:
+            trial = int(key)
+            label = f"trial {trial}" + (" ★ knee" if trial == knee else "")
+            kind = "pareto" if set_name == "both" else "least_infeasible"
+        r = tab.loc[trial]
+        objs = [_r(DISPLAY[o][0] * r[P.OBJECTIVE_COLUMNS[o]], 6) for o in objectives]     # as the plots' points
+        d = _page_design(run_dir, key, view, views, trial, label, kind, objs)
+        d["sizes_searched"] = [r[n] for n in problem.space.size_names]
+        d["rest_sum_mm"] = float(1000 * np.sum(view["rest_length_m"]))
+        designs[_key(key)] = d
+        order.append(_key(key))
+    if "recommended" in order:                      # the recommended design first
+        order.remove("recommended")
+        order.insert(0, "recommended")
+    label = "Pareto set, all objectives" if set_name == "both" else "least infeasible (NOT feasible)"
+    fronts, three = _front_figures(table, objectives, rows, rec["trial"] if rec else None, label,
+                                   "recommended" if rec is None or rec["feasible"] else "least infeasible")
+    parcoords, drawn = _parcoords(table, problem, rows)
+    figures = {"fronts": fronts, "three": three, "parcoords": parcoords, "parcoords_drawn": drawn,
+               "hypervolume": _hypervolume_figure(views, a.hypervolume)}
+    data = {
+        "study": a.study.name, "run_dir": run_dir.as_posix(), "objectives": objectives,
+        "objective_labels": [DISPLAY[o][2] for o in objectives],
+        "muscles": list(MUSCLE_NAMES), "muscle_colors": list(MUSCLE_COLORS), "slot_colors": list(SLOT_COLORS),
+        "gaits": list(views["gaits"]), "height_cm": round(100 * views["height_m"], 1),
+        "frame_phase": {g: _r(100 * np.asarray(v), 1) for g, v in views["frame_phase"].items()},
+        "phase": {g: _r(100 * np.asarray(v), 1) for g, v in views["phase"].items()},
+        "angles_deg": {g: _r(np.degrees(np.asarray(v)), 1) for g, v in views["angles"].items()},
+        "designs": designs, "order": order, "initial": order[0] if order else None,
+        "stick_bounds": _stick_bounds(designs),
+    }
+    return data, figures, _pareto_table_html(a, designs, order) if order else "<p>No design to show.</p>"
+
+
+def _json(obj) -> str:
+    """JSON for a <script type="application/json"> element."""
+    return json.dumps(obj, separators=(",", ":"), allow_nan=False).replace("</", "<\\/")
+
+
+def render_report_html(run_dir, analysis, views) -> str:
+    """The page's HTML (Plotly's JavaScript embedded)."""
+    from plotly.offline import get_plotlyjs
+
+    data, figures, table_html = page_data(run_dir, analysis, views)
+    a = analysis
+    n_front = len(figures["fronts"])
+    fronts = "".join(f"<div class='plot front' id='front-{i}'></div>" for i in range(n_front))
+    body = f"""
+<header><h1>exodesign optimize — {html.escape(a.study.name)}</h1>{_summary_html(a)}
+<p class='note'>Click a design (a Pareto point or a table row) to select it; shift-click adds it side by side
+(up to three). Objectives in display units; length change ε in % of rest length (&gt; 0 stretch), margins in
+percentage points, lengths in mm, heights in cm, angles in degrees.</p></header>
+<section id='front'><h2>The front</h2>
+<label><input type='checkbox' id='show-others' checked> show dominated and infeasible trials (faded; the legend
+hides each group)</label>
+<div class='grid fronts'>{fronts}</div>
+<div class='plot' id='front-3d'></div></section>
+<section id='parallel'><h2>Parallel coordinates</h2><p class='note'>Objectives and design variables of
+{html.escape(figures["parcoords_drawn"])} (orange: the Pareto set, blue: feasible, grey: infeasible); drag along
+an axis to brush.</p>
+<div class='plot' id='parcoords'></div></section>
+<section id='convergence'><h2>Hypervolume per generation</h2><p class='note'>Of the feasible front after each
+generation, in the minimised form, up to the reference point of <code>exodesign.optimize.pareto</code>.</p>
+<div class='plot' id='hypervolume'></div></section>
+<section id='designs'><h2>Pareto designs</h2>{table_html}</section>
+<section id='detail'><h2>Selected designs</h2>
+<div class='controls'>gait: {''.join(f"<label><input type='radio' name='gait' value='{g}'{' checked' if i == 0 else ''}> {g}</label>" for i, g in enumerate(data['gaits']))}
+<button id='play'>pause</button> <span id='phase-readout'></span></div>
+<div id='columns'></div></section>
+"""
+    return f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>exodesign — {html.escape(a.study.name)}</title>
+<style>{_CSS}</style>
+<script>{get_plotlyjs()}</script>
+</head><body data-selected-trial="" data-ready="0">{body}
+<script type="application/json" id="exo-data">{_json(data)}</script>
+<script type="application/json" id="exo-figures">{_json(figures)}</script>
+<script>{_JS}</script>
+</body></html>
+"""
+
+
+def write_report_html(run_dir, analysis, views) -> str:
+    """Write ``report.html`` into ``run_dir`` atomically; returns its file name."""
+    return write_text(Path(run_dir) / REPORT_HTML, render_report_html(run_dir, analysis, views))
+
+
+_CSS = """
+body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;margin:0 1.5em 2em;color:#222;background:#fff}
+h1{font-size:1.4em;margin:.6em 0 .2em} h2{font-size:1.15em;border-bottom:1px solid #ddd;margin-top:1.4em}
+.note{color:#555;font-size:.9em} code{background:#f3f3f3;padding:0 .2em;border-radius:3px}
+.grid.fronts{display:grid;grid-template-columns:repeat(auto-fill,minmax(460px,1fr));gap:8px}
+table{border-collapse:collapse;font-size:.85em} th,td{border:1px solid #ddd;padding:2px 6px;text-align:right}
+th{background:#f6f6f6;position:sticky;top:0} td:first-child,th:first-child{text-align:left}
+#pareto-table tbody tr{cursor:pointer} #pareto-table tbody tr:hover{background:#fff4e0}
+#pareto-table tr.selected{background:#ffe0e0;font-weight:600} #pareto-table tr.compared{background:#efe6ff}
+td.ok{color:#1a7f37} td.bad{color:#c62828;font-weight:600}
+.controls{margin:.4em 0} .controls label{margin-right:.8em}
+#columns{display:grid;gap:14px} .col{border-top:4px solid #d62728;padding-top:4px;min-width:0}
+.col h3{font-size:1em;margin:.3em 0} .col .close{float:right;cursor:pointer;border:none;background:none;font-size:1.1em}
+.cmd{font-family:ui-monospace,Menlo,Consolas,monospace;font-size:.8em;background:#f3f3f3;padding:4px;display:block;
+ word-break:break-all;user-select:all}
+canvas.stick{width:100%;max-width:420px;height:auto;border:1px solid #eee;display:block}
+.eps-now{font-size:.8em} .scroll{max-height:260px;overflow:auto} .legend-bar{height:8px;width:200px;
+ background:linear-gradient(90deg,#2ca02c,#e6c700 75%,#d62728);display:inline-block;vertical-align:middle}
+"""
+
+_JS = r"""
+(function () {
+  'use strict';
+  performance.mark('exo-start');
+  const D = JSON.parse(document.getElementById('exo-data').textContent);
+  const FIG = JSON.parse(document.getElementById('exo-figures').textContent);
+  performance.mark('exo-parsed');
+  const CFG = {displaylogo: false, responsive: true};
+  const body = document.body;
+  let selected = [], gait = D.gaits[0], frame = 0, playing = true, shift = false, last = 0;
+  window.addEventListener('keydown', e => { if (e.key === 'Shift') shift = true; });
+  window.addEventListener('keyup', e => { if (e.key === 'Shift') shift = false; });
+
+  // ---- overview plots: fronts, 3-D, parallel coordinates (WebGL ones drawn when scrolled into view), hypervolume
+  function drawn(gd) { gd.dataset.drawn = '1'; }
+  function whenVisible(el, fn) {
+    el.innerHTML = '<p class="note">drawing when shown…</p>';
+    const io = new IntersectionObserver((es, o) => {
+      if (es.some(e => e.isIntersecting)) { o.disconnect(); el.innerHTML = ''; fn(); }
+    }, {rootMargin: '150px'});
+    io.observe(el);
+  }
+  const fronts = [];
+  function front(gd, f) {
+    fronts.push({gd: gd, dims: f.dims, three: gd.id === 'front-3d'});
+    Plotly.newPlot(gd, f.data, f.layout, CFG).then(() => {
+      if (!others.checked) Plotly.restyle(gd, {visible: false}, [0, 1]);
+      mark(fronts.find(x => x.gd === gd)); drawn(gd);
+    });
+    gd.on('plotly_click', ev => {
+      const p = ev.points && ev.points[0];
+      if (p && p.customdata != null) select(String(p.customdata), shift || (ev.event && ev.event.shiftKey));
+    });
+  }
+  FIG.fronts.forEach((f, i) => front(document.getElementById('front-' + i), f));
+  const g3 = document.getElementById('front-3d');
+  if (FIG.three) whenVisible(g3, () => front(g3, FIG.three)); else g3.remove();
+  performance.mark('exo-fronts');
+  const pc = document.getElementById('parcoords');
+  whenVisible(pc, () => Plotly.newPlot(pc, FIG.parcoords.data, FIG.parcoords.layout, CFG).then(() => drawn(pc)));
+  const hv = document.getElementById('hypervolume');
+  Plotly.newPlot(hv, FIG.hypervolume.data, FIG.hypervolume.layout, CFG).then(() => drawn(hv));
+  performance.mark('exo-overview');
+  const others = document.getElementById('show-others');
+  others.addEventListener('change', () => fronts.forEach(f => { if (f.gd.data) Plotly.restyle(f.gd, {visible: others.checked}, [0, 1]); }));
+  const rows = Array.from(document.querySelectorAll('#pareto-table tbody tr'));
+  rows.forEach(tr => tr.addEventListener('click', e => select(tr.dataset.key, e.shiftKey)));
+  document.querySelectorAll('input[name=gait]').forEach(r => r.addEventListener('change', e => {
+    gait = e.target.value; frame = 0; draw();
+  }));
+  const play = document.getElementById('play');
+  play.addEventListener('click', () => { playing = !playing; play.textContent = playing ? 'pause' : 'play'; });
+
+  // ---- selection
+  function mark(f) {          // the selected designs' points: circles (2-D, cheap to redraw) or the last trace (3-D)
+    if (!f || !f.gd.data) return;
+    const at = selected.map(k => f.dims.map(o => D.designs[k].objectives[D.objectives.indexOf(o)]));
+    if (f.three) {
+      Plotly.restyle(f.gd, {x: [at.map(p => p[0])], y: [at.map(p => p[1])], z: [at.map(p => p[2])],
+        'marker.color': [selected.map((k, i) => D.slot_colors[i])]}, [f.gd.data.length - 1]);
+    } else {
+      Plotly.relayout(f.gd, {shapes: at.map((p, i) => ({type: 'circle', xref: 'x', yref: 'y', xsizemode: 'pixel',
+        ysizemode: 'pixel', xanchor: p[0], yanchor: p[1], x0: -13, x1: 13, y0: -13, y1: 13, name: selected[i],
+        line: {color: D.slot_colors[i], width: 3}}))});
+    }
+  }
+  function select(key, add) {
+    if (!(key in D.designs)) return;
+    if (!add) selected = [key];
+    else if (selected.includes(key)) { if (selected.length > 1) selected = selected.filter(k => k !== key); }
+    else { selected.push(key); if (selected.length > 3) selected.splice(1, 1); }
+    const v = D.designs[selected[0]];
+    body.dataset.selectedTrial = v.trial;
+    body.dataset.selectedDesign = v.key;
+    body.dataset.compare = selected.join(',');
+    rows.forEach(tr => {
+      const i = selected.indexOf(tr.dataset.key);
+      tr.classList.toggle('selected', i === 0);
+      tr.classList.toggle('compared', i > 0);
+    });
+    fronts.forEach(mark);
+    renderColumns();
+  }
+
+  // ---- the selected designs, side by side
+  function curveFigure(v, q) {
+    const data = [], layout = {height: 560, template: 'plotly_white', showlegend: false, hovermode: 'closest',
+      margin: {l: 55, r: 10, t: 28, b: 40}, grid: {rows: 3, columns: 2, pattern: 'independent'}, annotations: []};
+    D.muscles.forEach((m, i) => {
+      const ax = i === 0 ? '' : String(i + 1), col = D.muscle_colors[i];
+      D.gaits.forEach((g, gi) => {
+        const c = v.curves[g][q], x = D.phase[g], dash = gi === 0 ? 'solid' : 'dash';
+        data.push({x: x.concat(x.slice().reverse()), y: c.high[i].concat(c.low[i].slice().reverse()), fill: 'toself',
+          fillcolor: col + (gi === 0 ? '30' : '18'), line: {width: 0}, hoverinfo: 'skip', xaxis: 'x' + ax, yaxis: 'y' + ax,
+          name: g + ' 10–90 %'});
+        data.push({x: x, y: c.mean[i], line: {color: col, dash: dash, width: 2}, xaxis: 'x' + ax, yaxis: 'y' + ax,
+          name: g + ' mean (' + v.curves[g].n + ' wearers)', meta: v.key});
+      });
+      if (q === 'eps') {        // ε = −max contraction and +max stretch; dotted: less the study's margins
+        [['McKibben limits', 'contraction', 'stretch', 'solid'],
+         ['limits less the margins', 'sizing_contraction', 'sizing_stretch', 'dot']].forEach(([name, k, s, dash]) => {
+          const lo = -v.limits[k][i], hi = v.limits[s][i];
+          data.push({x: [0, 100, null, 0, 100], y: [lo, lo, null, hi, hi], mode: 'lines', name: name,
+            line: {color: '#c62828', dash: dash, width: 1.2}, xaxis: 'x' + ax, yaxis: 'y' + ax,
+            hovertemplate: name + ' %{y} %<extra></extra>'});
+        });
+      }
+      layout['xaxis' + ax] = {range: [0, 100], title: {text: i >= 4 ? 'gait cycle [%]' : ''}};
+      layout['yaxis' + ax] = {title: {text: q === 'eps' ? 'ε [%]' : 'dl/dt [m/s]', font: {size: 10}}};
+      layout.annotations.push({text: (i + 1) + ' ' + m.replace('_', ' '), xref: 'x' + ax + ' domain', yref: 'y' + ax + ' domain',
+        x: 0, y: 1.12, showarrow: false, xanchor: 'left', font: {size: 11, color: col}});
+    });
+    return {data: data, layout: layout};
+  }
+
+  function column(key) {
+    const v = D.designs[key], el = document.createElement('div');
+    el.className = 'col'; el.dataset.key = key;
+    const rng = v.height_range_cm ? ', wearers ' + v.height_range_cm[0] + '–' + v.height_range_cm[1] + ' cm' : '';
+    el.innerHTML = '<button class="close" title="remove">×</button>' +
+      '<h3>' + v.label + rng + '</h3><p>Export it (MuJoCo MJCF; <code>--format osim</code> with the engines extra):</p>' +
+      '<code class="cmd export-cmd">' + v.export.replace(/&/g, '&amp;').replace(/</g, '&lt;') + '</code>' +
+      '<h4>Leg and exoskeleton, mean cycle at ' + D.height_cm + ' cm</h4>' +
+      '<canvas class="stick" width="420" height="460"></canvas><div class="eps-now"></div>' +
+      '<p class="note">muscle (thick) coloured by |ε| / its limit: <span class="legend-bar"></span> 0 → 100 %+; ' +
+      'tendon thin; dots: attachment and via points.</p>' +
+      '<h4>Length change ε with the McKibben limits (solid red; dotted: less the study margins)</h4>' +
+      '<div class="plot curves-eps"></div><h4>Velocity of length change (walking solid, running dashed; ' +
+      'mean and 10–90 % band)</h4><div class="plot curves-vel"></div>' +
+      '<h4>Margins per muscle</h4>' + v.margins_html + '<h4>Fit per wearer</h4>' + v.fit_html;
+    el.querySelector('.close').addEventListener('click', () => select(key, true));
+    return el;
+  }
+  function renderColumns() {      // one column per selected design; a column already shown is kept
+    const cols = document.getElementById('columns'), have = {};
+    cols.querySelectorAll('.col').forEach(el => { have[el.dataset.key] = el; });
+    Object.keys(have).filter(k => !selected.includes(k)).forEach(k => {
+      have[k].querySelectorAll('.js-plotly-plot').forEach(gd => Plotly.purge(gd)); have[k].remove();
+    });
+    cols.style.gridTemplateColumns = 'repeat(' + Math.max(selected.length, 1) + ', minmax(0, 1fr))';
+    selected.forEach((key, slot) => {
+      let el = have[key];
+      const fresh = !el;
+      if (fresh) el = column(key);
+      cols.appendChild(el);                    // in selection order
+      el.style.borderTopColor = D.slot_colors[slot];
+      el.querySelector('.close').style.display = selected.length > 1 ? '' : 'none';
+      if (fresh) {
+        const v = D.designs[key], ce = curveFigure(v, 'eps'), cv = curveFigure(v, 'vel');
+        Plotly.newPlot(el.querySelector('.curves-eps'), ce.data, ce.layout, CFG);
+        Plotly.newPlot(el.querySelector('.curves-vel'), cv.data, cv.layout, CFG);
+      } else Plotly.Plots.resize(el.querySelector('.curves-eps')).then(() => Plotly.Plots.resize(el.querySelector('.curves-vel')));
+    });
+    draw();
+  }
+
+  // ---- the stick figures: one clock for every column
+  function color(eps, kmax, smax) {
+    const r = Math.min(eps < 0 ? -eps / kmax : eps / smax, 1);
+    const a = [44, 160, 44], b = [230, 199, 0], c = [214, 39, 40];
+    const [p, q, t] = r < 0.75 ? [a, b, r / 0.75] : [b, c, (r - 0.75) / 0.25];
+    return 'rgb(' + p.map((u, i) => Math.round(u + (q[i] - u) * t)).join(',') + ')';
+  }
+  function draw() {
+    const B = D.stick_bounds, F = D.frame_phase[gait].length;
+    document.querySelectorAll('#columns .col').forEach(el => {
+      const v = D.designs[el.dataset.key], s = v.stick[gait], cv = el.querySelector('canvas');
+      const ctx = cv.getContext('2d'), W = cv.width, H = cv.height;
+      const k = Math.min(W / (B[1] - B[0]), H / (B[3] - B[2]));
+      const X = p => (p[0] - B[0]) * k, Z = p => H - (p[1] - B[2]) * k;
+      const line = (pts, w, c) => { ctx.beginPath(); ctx.lineWidth = w; ctx.strokeStyle = c;
+        pts.forEach((p, i) => i ? ctx.lineTo(X(p), Z(p)) : ctx.moveTo(X(p), Z(p))); ctx.stroke(); };
+      const dot = (p, r, fill, stroke) => { ctx.beginPath(); ctx.arc(X(p), Z(p), r, 0, 7); ctx.fillStyle = fill;
+        ctx.fill(); if (stroke) { ctx.strokeStyle = stroke; ctx.lineWidth = 1; ctx.stroke(); } };
+      ctx.clearRect(0, 0, W, H); ctx.lineCap = 'round';
+      line([s.pelvis[frame][0], s.hip[frame], s.pelvis[frame][1]], 3, '#777');
+      line([s.hip[frame], s.knee[frame], s.ankle[frame]], 6, '#333');
+      line([s.ankle[frame], s.heel[frame], s.toe[frame], s.ankle[frame]], 3, '#333');
+      const eps = s.eps[frame];
+      for (let m = 0; m < 6; m++) {
+        line(s.muscle[frame][m], 6, color(eps[m], v.limits.contraction[m], v.limits.stretch[m]));
+        line(s.tendon[frame][m], 1.2, '#222');
+        s.points[frame][m].forEach(p => dot(p, 2.5, D.muscle_colors[m]));
+      }
+      [s.hip, s.knee, s.ankle].forEach(j => dot(j[frame], 4.5, '#fff', '#333'));
+      ctx.fillStyle = '#333'; ctx.font = '13px sans-serif';
+      const a = D.angles_deg[gait][frame];
+      ctx.fillText(gait + ' ' + D.frame_phase[gait][frame].toFixed(0) + ' % — hip ' + a[0].toFixed(0) + '°, knee ' +
+        a[1].toFixed(0) + '°, ankle ' + a[2].toFixed(0) + '°', 8, 18);
+      cv.dataset.trial = v.trial; cv.dataset.frame = frame; cv.dataset.gait = gait;
+      el.querySelector('.eps-now').textContent = 'ε now [%]: ' + D.muscles.map((m, i) => (i + 1) + ' ' + eps[i].toFixed(1) +
+        ' (' + (-v.limits.contraction[i]) + '…' + v.limits.stretch[i] + ')').join(', ');
+    });
+    document.getElementById('phase-readout').textContent = gait + ' ' + D.frame_phase[gait][frame].toFixed(0) + ' % of the cycle';
+  }
+  function tick(t) {
+    if (playing && t - last > 40 && selected.length) {
+      last = t; frame = (frame + 1) % D.frame_phase[gait].length; draw();
+    }
+    requestAnimationFrame(tick);
+  }
+  if (D.initial !== null) select(D.initial, false);
+  requestAnimationFrame(tick);
+  performance.mark('exo-ready');
+  body.dataset.ready = '1';
+})();
+"""
