@@ -4,11 +4,12 @@ Run by hand: ``python bench/optimize.py [--designs 10000] [--population 100] [--
 Prints details, then ONE JSON object on its last line with keys ``designs``, ``subjects``,
 ``wall_s``, ``designs_per_s``, ``naive_designs_per_s`` (plus a few extra sizes).
 
-* main path: :func:`exodesign.optimize.runner.run_study` — NSGA-II, ask a generation, one
-  ``problem.evaluate`` call, tell all, persist the generation in the embedded journal file
-  (``run_dir/study.journal``, one append + fsync per generation); ``designs`` trials over all
-  default-population subjects × walking + running; ``wall_s`` is the whole call (setup, loop,
-  persistence, reopening the stored study);
+* main path: :func:`exodesign.optimize.runner.run_study` — NSGA-II (the native proposer, the same
+  trials as optuna's ``NSGAIISampler``), propose a generation, one ``problem.evaluate`` call,
+  persist the generation in the embedded journal file (``run_dir/study.journal``, one append +
+  fsync per generation); ``designs`` trials over all default-population subjects × walking +
+  running; ``wall_s`` is the whole call (setup, loop, persistence, reopening the stored study);
+  ``journal_bytes_per_trial`` the journal's size over the trials;
 * naive: a plain ``study.optimize(objective, n_trials=…)`` loop on the same problem and the same
   storage kind (optuna's own ``JournalFileBackend``): the objective suggests each variable,
   evaluates one design with ``problem.evaluate``, sets every constraint with
@@ -110,6 +111,7 @@ def main(argv=None):
         res = run_study(st, problem, main_dir, trials=args.designs, progress=False)
         wall = time.perf_counter() - t
         journal = main_dir / "study.journal"
+        journal_bytes = journal.stat().st_size
         t = time.perf_counter()
         stored = optuna.load_study(study_name=st.name, storage=optuna.storages.JournalStorage(
             optuna.storages.journal.JournalFileBackend(str(journal))))
@@ -128,7 +130,8 @@ def main(argv=None):
     out = {"designs": int(res.n_trials), "subjects": int(n_subjects), "wall_s": round(wall, 3),
            "designs_per_s": round(res.n_trials / wall, 1), "naive_designs_per_s": round(naive, 1),
            "naive_trials": int(n_naive), "population_size": args.population, "generations": len(res.generations),
-           "evaluate_designs_per_s": round(eval_rate, 1)}
+           "evaluate_designs_per_s": round(eval_rate, 1),
+           "journal_bytes_per_trial": round(journal_bytes / max(1, res.n_trials))}
     sys.stdout.flush()
     print(json.dumps(out))
 

@@ -19,7 +19,7 @@ import click
 
 from . import __version__
 from .errors import ExodesignError, InputError
-from .paths import make_folder, require_file_path, require_folder_path
+from .files import make_folder, require_file_path, require_folder_path
 
 EXIT_OK, EXIT_INTERNAL, EXIT_INVALID, EXIT_INFEASIBLE, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 #: Shipped populations (``exodesign.gait.population.POPULATIONS``; kept literal so that

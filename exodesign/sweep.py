@@ -31,7 +31,7 @@ from .errors import InputError
 from .gait.population import MASS_RULES
 from .geometry import MUSCLE_NAMES
 from .optimize.run_folder import HEIGHT_MARKER, RunFolder
-from .paths import require_folder_path
+from .files import require_folder_path
 from .sizes import MODES, bin_edges, group_complete, height_groups
 
 HEIGHT_FORMAT = "exodesign-sweep-height/1"
@@ -444,7 +444,7 @@ def run_sweep(study_path, heights, out=None, *, trials: int | None = None, desig
                    + (f" --trials {trials}" if trials is not None else "") + (f" --mode {mode}" if mode != "rescale" else "")
                    + (f" --mass {mass}" if mass != "keep" else "") + (f" --seed {seed}" if seed is not None else ""))
     problem = build_problem(study, folder, source)
-    from .paths import make_folder
+    from .files import make_folder
 
     make_folder(out)
     t_setup = time.perf_counter() - t_start

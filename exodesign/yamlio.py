@@ -13,7 +13,7 @@ from __future__ import annotations
 import yaml
 
 from .errors import InputError
-from .paths import read_user_text
+from .files import read_user_text
 
 #: Largest YAML file read [bytes].
 MAX_BYTES = 4 * 1024 * 1024

@@ -1,7 +1,6 @@
 """Shared fixtures: random but valid designs, and the shipped population."""
 from __future__ import annotations
 
-import math
 from dataclasses import replace
 
 import numpy as np

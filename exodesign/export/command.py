@@ -13,7 +13,7 @@ from pathlib import Path
 
 from ..errors import InputError
 from ..files import StagedFiles
-from ..paths import require_file_path
+from ..files import require_file_path
 from .formats import (KNEE_CONVENTIONS, build_export_osim, design_yaml_text, export_height, export_mjcf,
                       gait_angles, mot_table, muscle_table, pressure_limits, provenance)
 from .source import load_run_study, resolve_design, source_gaitsets

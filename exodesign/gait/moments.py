@@ -142,7 +142,7 @@ def read_moment_csv(path, *, units: str | None = None, mass_kg=None, side: str =
     ``units``: "N*m" or "N*m/kg" when the header does not say; N·m needs ``mass_kg``."""
     import pandas as pd
 
-    from ..paths import read_user_text
+    from ..files import read_user_text
 
     src = str(path)
     text = read_user_text(path, "moment file", 512 * 1024 * 1024)

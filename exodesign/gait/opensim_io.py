@@ -132,9 +132,9 @@ MAX_RECORD_BYTES = 512 * 1024 * 1024
 
 def read_record_text(path) -> str:
     """A gait record's text: a regular UTF-8 file of at most :data:`MAX_RECORD_BYTES`
-    (:func:`exodesign.paths.read_user_text`); :class:`GaitDataError` naming the file otherwise."""
+    (:func:`exodesign.files.read_user_text`); :class:`GaitDataError` naming the file otherwise."""
     from ..errors import InputError
-    from ..paths import read_user_text
+    from ..files import read_user_text
 
     try:
         return read_user_text(path, "gait record", MAX_RECORD_BYTES)

@@ -7,7 +7,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..errors import InputError
-from ..paths import require_file_path
+from ..files import require_file_path
 from .mapping import read_mapping
 from .output import write_result
 from .pipeline import process_imu

@@ -376,7 +376,8 @@ def trial_counts(optuna_study) -> dict:
 
 def worker_registry(optuna_study) -> list[dict]:
     """The workers that worked on the study (as the storage records them now), or []."""
-    from .storage import WORKER_KEY, study_id, study_storage
+    from .optuna_private import study_id, study_storage
+    from .storage import WORKER_KEY
 
     attrs = study_storage(optuna_study).get_study_system_attrs(study_id(optuna_study))
     recs = sorted((int(k[len(WORKER_KEY):]), v) for k, v in attrs.items() if k.startswith(WORKER_KEY))

@@ -17,7 +17,7 @@ import yaml
 
 from ..errors import InputError
 from ..files import read_json, write_text
-from .storage import recorded_storage_url, shown_url, stored_url
+from .storage import is_journal_url, journal_url, open_storage, recorded_storage_url, shown_url, stored_url
 
 #: Files a run writes at the top of its folder (besides ``designs/`` and ``figures/``).
 RUN_FILES = ("study.journal", "study.journal.lock", "run.json", "study.resolved.yaml", "metadata.json",
@@ -158,8 +158,8 @@ def clear_run_folder(run_dir) -> list[str]:
 
 #: Files a sweep writes at the top of its folder (besides its height run folders, ``designs/``
 #: and ``figures/``).
-SWEEP_FILES = ("sweep.json", "sweep.csv", "sweep_pareto.csv", "sweep.md", "fixed_design.yaml", "fixed_design.csv",
-               "sizes.csv")
+SWEEP_FILES = ("sweep.json", "sweep.csv", "sweep_pareto.csv", "sweep.md", "sweep.html", "fixed_design.yaml",
+               "fixed_design.csv", "sizes.csv")
 _HEIGHT = re.compile(r"^h\d+(?:\.\d+)?$")
 
 
@@ -306,11 +306,12 @@ class RunFolder:
         meta = self.record()
         return recorded_storage_url(self.path, meta) or _first(meta, "storage")
 
-    def open_storage(self, storage_url=None):
-        """An optuna storage for the run: RDB URLs as they are (a relative SQLite path taken
-        relative to the folder if the file is there); ``journal:PATH``, ``file:PATH`` or a plain
-        path open a journal file (relative to the folder; a moved folder's journal moved with it);
-        no URL: the one journal file in the folder."""
+    def resolved_storage_url(self, storage_url=None) -> str:
+        """The run's storage as an URL of :func:`~exodesign.optimize.storage.open_storage`'s grammar
+        (``journal:<absolute path>`` or an RDB URL). RDB URLs stay as they are (a relative SQLite
+        path is taken relative to the folder if the file is there); ``journal:PATH``, ``file:PATH``
+        or a plain path name a journal file, relative to the folder (a moved folder's journal moved
+        with it); no URL: the one journal file in the folder."""
         run_dir = self.path
         if storage_url is None:
             storage_url = self.storage_url()
@@ -341,9 +342,12 @@ class RunFolder:
             p = run_dir / p.name
         if not p.is_file():
             raise InputError(str(p), "storage_url", "journal file not found")
-        from optuna.storages.journal import JournalFileBackend, JournalStorage
+        return journal_url(p.resolve())
 
-        return JournalStorage(JournalFileBackend(str(p)))
+    def open_storage(self, storage_url=None):
+        """The run's optuna storage (read only: no repair, no lock), through ``storage.open_storage``."""
+        url = self.resolved_storage_url(storage_url)
+        return url if not is_journal_url(url) else open_storage(url).storage
 
     def optuna_study(self, study_name: str | None = None):
         """The run's optuna Study: the name its records give (or ``study_name``, or the only one)."""

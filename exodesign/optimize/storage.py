@@ -55,39 +55,12 @@ from optuna.storages import BaseStorage, JournalStorage
 from optuna.storages.journal import BaseJournalBackend, JournalFileSymlinkLock
 
 from ..errors import ExodesignError
-from ..paths import remove_stale, temp_path
+from ..files import atomic_write, write_text
 
 logger = logging.getLogger("exodesign.optimize")
 
-# ---- optuna's private names: used here and nowhere else in exodesign ---------------------------
-#: The optuna releases the private uses of this module were tested on; ``pyproject.toml`` pins the
-#: same range and ``tests/unit/test_optuna_private.py`` fails on any other installed optuna.
-OPTUNA_TESTED = ">=5.1,<5.2"
-
-try:  # Study.tell without the deep copy of the returned trial
-    from optuna.study._tell import _tell_with_warning
-except ImportError:  # pragma: no cover
-    _tell_with_warning = None
-
-
-def study_storage(study) -> BaseStorage:
-    """The storage of an ``optuna.Study`` (``Study._storage``)."""
-    return study._storage
-
-
-def study_id(study) -> int:
-    """The storage id of an ``optuna.Study`` (``Study._study_id``)."""
-    return study._study_id
-
-
-def tell(study, trial, values=None, state=None) -> None:
-    """``Study.tell`` without the deep copy of the finished trial it returns (optuna's internal
-    ``_tell_with_warning``; the public ``Study.tell`` if that moves)."""
-    if _tell_with_warning is not None:
-        _tell_with_warning(study=study, trial=trial, value_or_values=values, state=state, skip_if_finished=False)
-    else:  # pragma: no cover
-        study.tell(trial, values, state=state)
-
+from .optuna_private import journal_append_trials, rdb_models, rdb_session
+from .journal import WORKER_ID
 
 JOURNAL_NAME = "study.journal"
 RUN_JSON = "run.json"
@@ -213,21 +186,27 @@ class BatchedJournalFileBackend(BaseJournalBackend):
                    "(a write cut by a killed writer; every complete record is kept)")
             logger.warning(msg)
             self.notes.append(msg)
-        with open(self._file_path, "ab") as f:
+        # unbuffered: a failed write leaves nothing in a buffer that truncate() or close() would
+        # flush again (a partial record at the end of the file)
+        with open(self._file_path, "ab", buffering=0) as f:
             start = f.seek(0, os.SEEK_END)
             try:
-                f.write(data)
-                f.flush()
+                view = memoryview(data)
+                while view:
+                    n = f.write(view)
+                    if not n:
+                        raise OSError(errno.EIO, "short write")
+                    view = view[n:]
                 os.fsync(f.fileno())
             except OSError as e:
                 undone = True
                 try:
-                    f.truncate(start)
+                    os.ftruncate(f.fileno(), start)
                     os.fsync(f.fileno())
                 except OSError:
                     undone = False
                 raise StorageError(
-                    f"{self._file_path}: cannot append {n_lines} record(s) ({errno.errorcode.get(e.errno, e.errno)}: "
+                    f"{self._file_path}: cannot append {n_lines} record(s) ({_errno_name(e)}: "
                     f"{e.strerror or e}); they are NOT stored"
                     + ("" if undone else " (a partial record may remain at the end of the file: readers ignore it "
                                          "and the next writer or --resume removes it)")
@@ -277,6 +256,31 @@ class BatchedJournalFileBackend(BaseJournalBackend):
         if not ok and buffer:
             self._poisoned = f"a batch of {len(buffer)} record(s) was abandoned"
 
+
+    @property
+    def n_lines(self) -> int:
+        """Complete lines of the file known to this backend."""
+        return self._n_lines
+
+    @contextlib.contextmanager
+    def locked(self):
+        """Hold the journal lock (nothing buffered) for a read-check-append by
+        :func:`append_trials` — atomic across processes like :meth:`locked_batch`."""
+        if self._buffer is not None:
+            raise RuntimeError("locked() inside a batch")
+        self._lock.acquire()
+        try:
+            self._catch_up()
+            yield
+        finally:
+            self._lock.release()
+
+    def append_locked(self, data: bytes, n_lines: int) -> None:
+        """Append whole lines of ours (the caller holds the journal lock, see :meth:`locked`)."""
+        self._check_usable()
+        self._catch_up()
+        self._append_locked(data, n_lines)
+        self.n_appends += 1
 
     @contextlib.contextmanager
     def locked_batch(self):
@@ -328,7 +332,7 @@ class SharedJournalLock:
         self.stale_after_s = stale_after_s
         self.warn_after_s = warn_after_s
         self.notes: list[str] = []
-        self._fd = None
+        self._fd: int | None = None
         self.grace_period = None   # optuna API compatibility
 
     def acquire(self) -> bool:
@@ -429,12 +433,7 @@ def salvage_journal(path, *, keep_damaged: bool = True) -> dict:
     if keep_damaged:
         backup = path.with_name(f"{path.name}.damaged-{time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())}")
         backup.write_bytes(data)
-    tmp = path.with_name(path.name + ".salvage.tmp")
-    with open(tmp, "wb") as f:
-        f.write(b"".join(kept))
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    atomic_write(path, lambda p: Path(p).write_bytes(b"".join(kept)), fsync=True)
     return {"kept": len(kept), "dropped": len(dropped), "dropped_lines": dropped,
             "backup": None if backup is None else str(backup)}
 
@@ -521,6 +520,11 @@ class StorageHandle:
         return Path(self.backend.file_path) if self.backend is not None else None
 
 
+def _errno_name(e: OSError) -> str | int | None:
+    """The symbolic name of an OSError's errno (``ENOSPC``), else the number (or None)."""
+    return e.errno if e.errno is None else errno.errorcode.get(e.errno, e.errno)
+
+
 def journal_url(path) -> str:
     return JOURNAL_PREFIX + str(Path(path).resolve())
 
@@ -598,7 +602,7 @@ def run_storage_url(run_dir, info: dict | None, study_name: str, url: str | None
     if url is None and resume and info and info.get("storage_url") and not info.get("embedded", False):
         url = info["storage_url"]
     embedded = url is None
-    if embedded:
+    if url is None:
         url = default_storage_url(run_dir)
     embedded_path = run_dir / JOURNAL_NAME
     if not resume:
@@ -640,21 +644,12 @@ def open_storage(url, *, prepare: bool = False, shared: bool = False) -> Storage
                            f"or {JOURNAL_PREFIX}<path>")
     try:
         # several workers: a connection dropped by a server restart is replaced, not reused
-        kw = {"engine_kwargs": {"pool_pre_ping": True}} if shared and not url.startswith("sqlite") else {}
-        storage = optuna.storages.RDBStorage(url, **kw)
+        kw: dict[str, Any] = {"engine_kwargs": {"pool_pre_ping": True}} if shared and not url.startswith("sqlite") else {}
+        rdb = optuna.storages.RDBStorage(url, **kw)
     except Exception as e:  # noqa: BLE001 — bad URL, missing driver, unreachable server
         why = str(e).strip().splitlines()[0] if str(e).strip() else ""
-        raise StorageError(f"storage {_mask(url)}: cannot open ({type(e).__name__}: {why})") from None
-    return StorageHandle(storage, url, "rdb")
-
-
-def _mask(url: str) -> str:
-    try:
-        from sqlalchemy.engine import make_url
-
-        return make_url(url).render_as_string(hide_password=True)
-    except Exception:  # noqa: BLE001
-        return url
+        raise StorageError(f"storage {shown_url(url)}: cannot open ({type(e).__name__}: {why})") from None
+    return StorageHandle(rdb, url, "rdb")
 
 
 def study_names(storage: BaseStorage) -> list[str]:
@@ -672,7 +667,7 @@ class RunFolderLock:
     def __init__(self, run_dir, shared: bool = False):
         self.run_dir = Path(run_dir)
         self.shared = shared
-        self._fd = None
+        self._fd: int | None = None
 
     def acquire(self) -> "RunFolderLock":
         try:
@@ -724,18 +719,10 @@ def write_run_json(run_dir, data: dict) -> None:
 
     A failed write leaves the previous ``run.json`` as it was (and no temp file)."""
     p = Path(run_dir) / RUN_JSON
-    remove_stale(p)
-    tmp = temp_path(p)
     try:
-        with open(tmp, "w") as f:
-            f.write(json.dumps(data, indent=2, default=str) + "\n")
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, p)
+        write_text(p, json.dumps(data, indent=2, default=str) + "\n", fsync=True)
     except OSError as e:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise StorageError(f"{p}: cannot write the run record ({errno.errorcode.get(e.errno, e.errno)}: "
+        raise StorageError(f"{p}: cannot write the run record ({_errno_name(e)}: "
                            f"{e.strerror or e}); the trials in the storage are not affected") from None
 
 
@@ -790,7 +777,7 @@ class SharedStore:
         self._pos = 0            # journal: trials of the study seen (by position = number)
         self._last_id = -1       # rdb: highest trial id seen
         if handle.kind == "rdb":
-            from optuna.storages._rdb import models  # noqa: F401 — fail early if optuna moved them
+            rdb_models()         # fail early if optuna moved them
 
     # -- reading ---------------------------------------------------------------------------------
     def new_trials(self, skip: set[int] | frozenset = frozenset()) -> tuple[list, int]:
@@ -800,7 +787,7 @@ class SharedStore:
         not even read them back (optuna's ORM reader costs ≈ 2 ms per trial; the one here reads
         the rows with five plain SELECTs)."""
         if self.handle.kind == "rdb":
-            trials, n_skipped, last = _rdb_trials_after(self.storage, self.study_id, self._last_id, skip)
+            trials, n_skipped, last = rdb_trials_after(self.storage, self.study_id, self._last_id, skip)
             self._last_id = last
             return trials, n_skipped
         trials = self.storage.get_all_trials(self.study_id, deepcopy=False)
@@ -811,10 +798,7 @@ class SharedStore:
 
     def n_evaluated(self) -> int:
         if self.handle.kind == "rdb":
-            from optuna.storages._rdb.storage import _create_scoped_session
-
-            with _create_scoped_session(self.storage.scoped_session) as session:
-                return _rdb_count_evaluated(session, self.study_id)
+            return rdb_count_evaluated(self.storage, self.study_id)
         return sum(is_evaluated_trial(t) for t in self.storage.get_all_trials(self.study_id, deepcopy=False))
 
     # -- writing ---------------------------------------------------------------------------------
@@ -827,28 +811,41 @@ class SharedStore:
         if not trials:
             return []
         if self.handle.kind == "rdb":
-            return _rdb_commit(self.storage, self.study_id, trials, budget, at)
+            return rdb_commit(self.storage, self.study_id, trials, budget, at)
         if self.handle.kind != "journal":
             raise StorageError("several workers need a journal or an RDB storage")
         backend = self.handle.backend
+        assert backend is not None                                    # a journal handle has its backend
         self.storage.get_all_trials(self.study_id, deepcopy=False)   # replay others' new records outside the lock
-        with backend.locked_batch():
+        with backend.locked():
             stored = self.storage.get_all_trials(self.study_id, deepcopy=False)
-            n_eval = sum(is_evaluated_trial(t) for t in stored)
-            take = _positioned(trials, n_eval, at)
+            n_eval = self._count_evaluated(stored)
+            take = positioned(trials, n_eval, at)
             k = len(take) if budget is None else max(0, min(len(take), budget - n_eval))
-            n0 = len(stored)
-            for t in take[:k]:
-                self.storage.create_new_trial(self.study_id, template_trial=t)
-        return list(range(n0, n0 + k))
+            return journal_append_trials(self.storage, backend, self.study_id, take[:k], WORKER_ID)
+
+    def _count_evaluated(self, stored) -> int:
+        """Evaluated trials among the study's (incremental: trials never change once finished)."""
+        seen, n = getattr(self, "_counted", (0, 0))
+        if seen > len(stored):
+            seen, n = 0, 0
+        for t in stored[seen:]:
+            if not t.state.is_finished():           # may still change: count from here next time
+                break
+            n += is_evaluated_trial(t)
+            seen += 1
+        self._counted = (seen, n)
+        return n + sum(is_evaluated_trial(t) for t in stored[seen:])
 
     def claim(self, key: str, record: dict) -> dict | None:
         """Set the study system attr ``key`` to ``record`` unless it is set (atomic, like a commit):
         None if this call set it, else the record that was there."""
         key = CLAIM_KEY + key
         if self.handle.kind == "rdb":
-            return _rdb_claim_key(self.storage, self.study_id, key, record)
-        with self.handle.backend.locked_batch():
+            return rdb_claim_key(self.storage, self.study_id, key, record)
+        backend = self.handle.backend
+        assert backend is not None                # not RDB: a journal (open_storage gives it its backend)
+        with backend.locked_batch():
             held = self.storage.get_study_system_attrs(self.study_id).get(key)
             if held is None:
                 self.storage.set_study_system_attr(self.study_id, key, record)
@@ -862,8 +859,10 @@ class SharedStore:
     def claim_workers(self, n: int, make_record) -> list[int]:
         """Reserve the next ``n`` worker indices; ``make_record(index)`` → the JSON record stored."""
         if self.handle.kind == "rdb":
-            return _rdb_claim(self.storage, self.study_id, n, make_record)
-        with self.handle.backend.locked_batch():
+            return rdb_claim(self.storage, self.study_id, n, make_record)
+        backend = self.handle.backend
+        assert backend is not None                # not RDB: a journal (open_storage gives it its backend)
+        with backend.locked_batch():
             attrs = self.storage.get_study_system_attrs(self.study_id)
             start = 1 + max((int(k[len(WORKER_KEY):]) for k in attrs if k.startswith(WORKER_KEY)), default=-1)
             for i in range(start, start + n):
@@ -878,6 +877,13 @@ class SharedStore:
         return {int(k[len(WORKER_KEY):]): v for k, v in sorted(attrs.items()) if k.startswith(WORKER_KEY)}
 
 
+# ---- RDB: bulk reads and writes in optuna's schema (its tables: optuna_private.rdb_models) --------
+def rdb_count_evaluated(storage, sid: int) -> int:
+
+    with rdb_session(storage) as session:
+        return _rdb_count_evaluated(session, sid)
+
+
 #: Waits between the attempts of an RDB commit that failed (rolled back) [s].
 RDB_RETRY_S = (0.2, 0.5, 1.0, 2.0, 4.0, 8.0)
 
@@ -890,18 +896,12 @@ def _safe_url(storage) -> str:
         return "<rdb>"
 
 
-def _rdb_models():
-    from optuna.storages._rdb import models
-
-    return models
-
-
 def _rdb_lock_study(session, study_id: int) -> None:
     """Take the study row's write lock for the rest of the transaction (PostgreSQL/MySQL: a row
     lock that also serialises optuna's own trial numbering; SQLite: the database write lock)."""
     import sqlalchemy as sa
 
-    t = _rdb_models().StudyModel.__table__
+    t = rdb_models().StudyModel.__table__
     res = session.execute(sa.update(t).where(t.c.study_id == study_id).values(study_name=t.c.study_name))
     if res.rowcount == 0:
         raise StorageError(f"study id {study_id} is not in the storage (deleted?)")
@@ -911,7 +911,7 @@ def _rdb_count_evaluated(session, study_id: int) -> int:
     import sqlalchemy as sa
     from optuna.trial import TrialState
 
-    m = _rdb_models()
+    m = rdb_models()
     tr, ua = m.TrialModel.__table__, m.TrialUserAttributeModel.__table__
     q = (sa.select(sa.func.count()).select_from(tr.join(ua, ua.c.trial_id == tr.c.trial_id))
          .where(tr.c.study_id == study_id, ua.c.key == EVALUATED_ATTR,
@@ -925,7 +925,7 @@ def _utc_naive(dt):
     return None if dt is None else dt.astimezone(timezone.utc).replace(tzinfo=None)
 
 
-def _positioned(trials: list, n_eval: int, at: int | None) -> list:
+def positioned(trials: list, n_eval: int, at: int | None) -> list:
     """The trials to store when ``n_eval`` evaluated trials are stored and ``trials[0]`` belongs at
     position ``at`` (None: anywhere): the ones not stored yet, or none if there is a gap."""
     if at is None:
@@ -935,7 +935,7 @@ def _positioned(trials: list, n_eval: int, at: int | None) -> list:
     return trials[n_eval - at:]
 
 
-def _rdb_commit(storage, study_id: int, trials: list, budget: int | None, at: int | None = None) -> list[int]:
+def rdb_commit(storage, study_id: int, trials: list, budget: int | None, at: int | None = None) -> list[int]:
     """Bulk-insert finished trials in optuna's schema, in one transaction under the study lock.
 
     optuna's ``add_trials`` does ORM work per parameter and attribute (≈ 40 ms per 24-parameter
@@ -943,20 +943,19 @@ def _rdb_commit(storage, study_id: int, trials: list, budget: int | None, at: in
     Read back through optuna, the trials are identical (tested)."""
     import sqlalchemy as sa
     from optuna.distributions import distribution_to_json
-    from optuna.storages._rdb.storage import _create_scoped_session
 
-    m = _rdb_models()
+    m = rdb_models()
     T = m.TrialModel.__table__
     for attempt in range(len(RDB_RETRY_S) + 1):
         try:
-            with _create_scoped_session(storage.scoped_session) as session:
+            with rdb_session(storage) as session:
                 _rdb_lock_study(session, study_id)
                 if attempt:      # did the failed attempt commit after all (an error after COMMIT)?
                     done = _rdb_find_stored(session, study_id, trials)
                     if done is not None:
                         return done
                 n_eval = _rdb_count_evaluated(session, study_id)
-                take = _positioned(trials, n_eval, at)
+                take = positioned(trials, n_eval, at)
                 k = len(take) if budget is None else max(0, min(len(take), budget - n_eval))
                 if k == 0:
                     return []
@@ -1005,7 +1004,7 @@ def _rdb_find_stored(session, study_id: int, trials: list) -> list[int] | None:
     generation twice."""
     import sqlalchemy as sa
 
-    T = _rdb_models().TrialModel.__table__
+    T = rdb_models().TrialModel.__table__
     first = trials[0]
     hit = session.execute(sa.select(T.c.number).where(
         T.c.study_id == study_id, T.c.datetime_start == _utc_naive(first.datetime_start),
@@ -1033,7 +1032,7 @@ def _insert_rows(session, table, rows) -> None:
     if not rows:
         return
     conn = session.connection()
-    raw = getattr(conn.connection, "driver_connection", None)
+    raw: Any = getattr(conn.connection, "driver_connection", None)   # the driver's own connection
     if conn.dialect.name == "postgresql" and conn.dialect.driver == "psycopg" and hasattr(raw, "cursor"):
         cols = list(rows[0])
         types = {c: table.c[c].type for c in cols}
@@ -1041,24 +1040,23 @@ def _insert_rows(session, table, rows) -> None:
         with raw.cursor() as cur:
             with cur.copy(f'COPY {table.name} ({", ".join(cols)}) FROM STDIN') as cp:
                 for r in rows:
-                    cp.write_row([r[c] if conv[c] is None or r[c] is None else conv[c](r[c]) for c in cols])
+                    cp.write_row([r[c] if (f := conv[c]) is None or r[c] is None else f(r[c]) for c in cols])
         return
     session.execute(sa.insert(table), rows)
 
 
-def _rdb_trials_after(storage, study_id: int, last_trial_id: int, skip) -> tuple[list, int, int]:
+def rdb_trials_after(storage, study_id: int, last_trial_id: int, skip) -> tuple[list, int, int]:
     """FrozenTrials of the study with ids above ``last_trial_id`` whose numbers are not in ``skip``,
     built as optuna's ``RDBStorage`` builds them (tested equal); (trials, n skipped, new last id)."""
     import sqlalchemy as sa
     from optuna.distributions import json_to_distribution
-    from optuna.storages._rdb.storage import _create_scoped_session
     from optuna.trial import FrozenTrial
 
-    m = _rdb_models()
+    m = rdb_models()
     T, P, V = m.TrialModel.__table__, m.TrialParamModel.__table__, m.TrialValueModel.__table__
     UA, SA, IV = (m.TrialUserAttributeModel.__table__, m.TrialSystemAttributeModel.__table__,
                   m.TrialIntermediateValueModel.__table__)
-    with _create_scoped_session(storage.scoped_session) as session:
+    with rdb_session(storage) as session:
         rows = session.execute(sa.select(T.c.trial_id, T.c.number, T.c.state, T.c.datetime_start,
                                          T.c.datetime_complete)
                                .where(T.c.study_id == study_id, T.c.trial_id > last_trial_id)
@@ -1067,7 +1065,8 @@ def _rdb_trials_after(storage, study_id: int, last_trial_id: int, skip) -> tuple
             return [], 0, last_trial_id
         last = rows[-1].trial_id
         load = [r for r in rows if r.number not in skip]
-        by_id = {r.trial_id: {"params": [], "values": {}, "user": {}, "system": {}, "inter": {}} for r in load}
+        by_id: dict[int, dict[str, Any]] = {r.trial_id: {"params": [], "values": {}, "user": {}, "system": {}, "inter": {}}
+                                            for r in load}
         ids = list(by_id)
         for i in range(0, len(ids), 500):
             chunk = ids[i:i + 500]
@@ -1114,12 +1113,11 @@ def _local_naive(dt):
     return None if dt is None else dt.replace(tzinfo=timezone.utc).astimezone().replace(tzinfo=None)
 
 
-def _rdb_claim(storage, study_id: int, n: int, make_record) -> list[int]:
+def rdb_claim(storage, study_id: int, n: int, make_record) -> list[int]:
     import sqlalchemy as sa
-    from optuna.storages._rdb.storage import _create_scoped_session
 
-    A = _rdb_models().StudySystemAttributeModel.__table__
-    with _create_scoped_session(storage.scoped_session) as session:
+    A = rdb_models().StudySystemAttributeModel.__table__
+    with rdb_session(storage) as session:
         _rdb_lock_study(session, study_id)
         keys = session.execute(sa.select(A.c.key).where(A.c.study_id == study_id,
                                                         A.c.key.like(WORKER_KEY + "%"))).scalars().all()
@@ -1129,12 +1127,11 @@ def _rdb_claim(storage, study_id: int, n: int, make_record) -> list[int]:
     return list(range(start, start + n))
 
 
-def _rdb_claim_key(storage, study_id: int, key: str, record: dict) -> dict | None:
+def rdb_claim_key(storage, study_id: int, key: str, record: dict) -> dict | None:
     import sqlalchemy as sa
-    from optuna.storages._rdb.storage import _create_scoped_session
 
-    A = _rdb_models().StudySystemAttributeModel.__table__
-    with _create_scoped_session(storage.scoped_session) as session:
+    A = rdb_models().StudySystemAttributeModel.__table__
+    with rdb_session(storage) as session:
         _rdb_lock_study(session, study_id)
         held = session.execute(sa.select(A.c.value_json).where(A.c.study_id == study_id, A.c.key == key)).scalar()
         if held is not None:

@@ -4,12 +4,13 @@ Any number of worker processes, on one host or many, optimise one optuna study k
 storage — optuna's relational storage (PostgreSQL for several hosts) or the journal file (one host,
 or a file system every host sees with working ``flock``). Nothing else coordinates them:
 
-* **Each worker runs the single-process loop on its own working copy** (an in-memory optuna
-  study with its own sampler). Before each generation the working copy takes in every trial the
-  other workers stored since it last looked, so the sampler proposes from the shared history
-  (NSGA-II/III: a generation is full once ``population_size`` trials carry it, whoever evaluated
-  them — optuna's own distributed semantics). The generation is evaluated in ONE
-  ``problem.evaluate`` call and told in the working copy, as in :func:`runner.run_study`.
+* **Each worker runs the single-process loop** (:func:`exodesign.optimize.loop.run_generations`)
+  with its own proposer (native NSGA-II, or an optuna sampler on an in-memory working copy) on a
+  shared store (:class:`~exodesign.optimize.loop.SharedTrials`). Before each generation the
+  proposer takes in every trial the other workers stored since it last looked, so the sampler
+  proposes from the shared history (NSGA-II/III: a generation is full once ``population_size``
+  trials carry it, whoever evaluated them — optuna's own distributed semantics). The generation
+  is evaluated in ONE ``problem.evaluate`` call, as in :func:`runner.run_study`.
 * **Finished trials only, atomically, never past the budget.** The generation is stored with
   :meth:`storage.SharedStore.commit`: in one critical section (journal: the journal lock, one
   append + one fsync; RDB: one transaction holding the study row lock — the lock optuna itself
@@ -44,16 +45,22 @@ import socket
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import optuna
 
-from . import runner as _r
+from .loop import (Front, GenerationRecord, LoopState, SharedTrials, absorb, check_signature, evaluate_outcomes,
+                   is_feasible, now as _now, quiet_optuna as _quiet_optuna, run_generations, run_info, search_space,
+                   space_signature, stored_outcome)
+from .optuna_private import study_id
 from .pareto import study_reference_point
-from .runner import GenerationRecord, RunResult, _Front, _now, _quiet_optuna
+from .progress import make_progress
+from .runner import RunResult
+from .samplers import make_proposer
 from .storage import (SEED_DERIVATION, RunFolderLock, SharedStore, StorageError, StorageHandle, is_evaluated_trial,
                       is_shared_url, open_storage, read_run_json, recorded_storage_url, run_storage_url, same_storage,
-                      shown_url, stored_url, study_id, study_names, write_run_json)
+                      shown_url, stored_url, study_names, write_run_json)
 
 logger = logging.getLogger("exodesign.optimize")
 
@@ -141,7 +148,7 @@ def open_shared_study(study, problem, url, *, create: bool, must_be_new: bool = 
     if not exists and not create:
         raise StorageError(f"nothing to resume: storage {shown_url(url)} holds no study named {name!r}")
     base_seed = int(opt.seed if seed is None else seed)
-    signature = _r._space_signature(problem)
+    signature = space_signature(problem)
     signature.update(algorithm=opt.algorithm, population_size=int(opt.population_size), seed=base_seed)
     if opt.deterministic:
         signature.update(deterministic=True, deterministic_chunks=deterministic_chunks(
@@ -153,7 +160,7 @@ def open_shared_study(study, problem, url, *, create: bool, must_be_new: bool = 
             try:
                 # journal: the study and its signature in one append, decided under the journal lock;
                 # RDB: two transactions (a kill between them is repaired below)
-                with (handle.backend.locked_batch() if handle.kind == "journal" else contextlib.nullcontext()):
+                with (handle.backend.locked_batch() if handle.backend is not None else contextlib.nullcontext()):
                     if name not in study_names(storage):
                         persistent = optuna.create_study(study_name=name, storage=storage,
                                                          directions=["minimize"] * n_obj)
@@ -179,7 +186,7 @@ def open_shared_study(study, problem, url, *, create: bool, must_be_new: bool = 
                    "right after creating it); adopted it")
             logger.warning(msg)
             notes.append(msg)
-        _r._check_signature(persistent, signature, n_obj, shown_url(url))
+        check_signature(persistent, signature, n_obj, shown_url(url))
         signature = dict(persistent.user_attrs["exodesign"])     # the creator's (its chunking, its seed)
         stored_seed = signature.get("seed")
         if seed is None and stored_seed is not None:
@@ -278,34 +285,10 @@ def run_worker(study, problem, storage_url, *, index: int | None = None, seed: i
                        storage_url=shared.url, host=socket.gethostname(), pid=os.getpid(), notes=list(shared.notes))
     pop_size = int(opt.population_size)
     n_obj = len(problem.objective_names)
-    variables, sizes, dists = _r._search_space(problem)
-    constraint_names = list(problem.constraint_names)
-    front = _Front(n_obj, study_reference_point(study))
-    sampler = _r.make_sampler(opt.algorithm, pop_size, sampler_seed, dists)
-    with _quiet_optuna():
-        work = optuna.create_study(directions=["minimize"] * n_obj, sampler=sampler)
-    own: set[int] = set()
-    state = {"n_eval": 0, "n_feasible": 0, "gen": 0}
-
-    def take_in() -> None:
-        t_sync = time.perf_counter()
-        new, n_own = store.new_trials(own)
-        state["n_eval"] += n_own                   # own trials: stored finished, already in the working copy
-        foreign, feasible = [], []
-        for t in new:
-            if not is_evaluated_trial(t):
-                continue                      # a plain optuna client's trial, or one failed after a kill
-            state["n_eval"] += 1
-            state["gen"] = max(state["gen"], 1 + int(t.user_attrs.get("generation", -1)))
-            if _r._is_feasible(t):
-                feasible.append(t.values)
-            foreign.append(t)
-        state["n_feasible"] += len(feasible)
-        front.add(np.asarray(feasible, dtype=float).reshape(-1, n_obj))
-        if foreign:
-            work.add_trials(foreign)
-        res.timings["sync"] += time.perf_counter() - t_sync
-
+    space = search_space(problem)
+    front = Front(n_obj, study_reference_point(study))
+    state = LoopState()
+    shared_trials = SharedTrials(store)
     bar = None
     status = "failed"
     deterministic = bool(shared.signature.get("deterministic"))
@@ -313,50 +296,24 @@ def run_worker(study, problem, storage_url, *, index: int | None = None, seed: i
         if deterministic:
             _deterministic_loop(study, problem, shared, index, res, budget, time_budget, t0, front, state, progress)
         else:
-            take_in()
-            _r._warm_ga_sampler(sampler, work)
+            proposer = make_proposer(opt.algorithm, pop_size, sampler_seed, space)
+            t_sync = time.perf_counter()
+            _, history = shared_trials.take_in()
+            absorb(proposer, front, state, history, n_obj)
+            res.timings["sync"] += time.perf_counter() - t_sync
+            proposer.warm()
             res.timings["setup"] = time.perf_counter() - t0
             logger.info("worker %d (seed %d): study %r, %s, population %d, %d trial(s) stored, budget %s trials / %s s, "
-                        "storage %s", index, sampler_seed, shared.name, opt.algorithm, pop_size, state["n_eval"], budget,
+                        "storage %s", index, sampler_seed, shared.name, opt.algorithm, pop_size, state.n_eval, budget,
                         time_budget, shown_url(shared.url))
-            bar = _r.make_progress(progress, budget, initial=min(state["n_eval"], budget or 0), desc=f"{shared.name}#{index}")
-            while True:
-                if budget is not None and state["n_eval"] >= budget:
-                    res.stopped_by = "trials"
-                    break
-                if time_budget is not None and time.perf_counter() - t0 >= time_budget:
-                    res.stopped_by = "time"
-                    break
-                B = pop_size if budget is None else min(pop_size, budget - state["n_eval"])
-                gen = state["gen"]
-                before = state["n_eval"]
-                n_work = len(work.get_trials(deepcopy=False))
-                t_gen = time.perf_counter()
-                rec = _r._generation(work, problem, B, gen, variables, sizes, constraint_names, front, n_obj,
-                                     extra_attrs={"worker": index})
-                mine = work.get_trials(deepcopy=False)[n_work:]
-                t_commit = time.perf_counter()
-                res.timings["generate"] += t_commit - t_gen
-                numbers = store.commit(mine, budget)
-                res.timings["commit"] += time.perf_counter() - t_commit
-                own.update(numbers)
-                res.n_written += len(numbers)
-                res.n_dropped += len(mine) - len(numbers)
-                if len(numbers) < len(mine):
-                    logger.info("worker %d: the budget filled while generation %d was evaluated; %d of its %d designs "
-                                "stored, %d dropped", index, gen, len(numbers), len(mine), len(mine) - len(numbers))
-                state["n_feasible"] += sum(_r._is_feasible(mine[i]) for i in range(len(numbers)))
-                take_in()
-                state["gen"] = max(state["gen"], gen + 1)
-                record = GenerationRecord(generation=gen, evaluations=state["n_eval"] - before,
-                                          trials_total=state["n_eval"], feasible=rec["feasible"],
-                                          feasible_total=state["n_feasible"], hypervolume=front.hypervolume,
-                                          best=front.best, wall_s=time.perf_counter() - t0)
-                res.generations.append(record)
-                bar.update(record)
-                if len(numbers) < len(mine):
-                    res.stopped_by = "trials"
-                    break
+            bar = make_progress(progress, budget, initial=min(state.n_eval, budget or 0), desc=f"{shared.name}#{index}")
+            records, res.stopped_by, written, dropped = run_generations(
+                proposer, problem, space, shared_trials, state, front, pop_size=pop_size, budget=budget,
+                time_budget=time_budget, t0=t0, bar=bar, extra_attrs={"worker": index}, timings=res.timings,
+                logger=logger)
+            res.generations += records
+            res.n_written += written
+            res.n_dropped += dropped
         status = "completed"
     except KeyboardInterrupt:
         status = "interrupted"
@@ -368,8 +325,8 @@ def run_worker(study, problem, storage_url, *, index: int | None = None, seed: i
         if bar is not None:
             bar.close()
         res.status = status
-        res.n_trials = state["n_eval"]
-        res.n_feasible = state["n_feasible"]
+        res.n_trials = state.n_eval
+        res.n_feasible = state.n_feasible
         res.wall_s = round(time.perf_counter() - t0, 3)
         res.timings = {k: round(v, 3) for k, v in res.timings.items()}
         res.notes += [n for n in handle_notes(shared.handle) if n not in res.notes]
@@ -404,26 +361,24 @@ def _claimer_gone(record: dict | None) -> bool:
     return False
 
 
-def _warm_deterministic(work, algorithm: str, pop_size: int, base_seed: int, dists: dict) -> None:
+def _warm_deterministic(proposer, history, algorithm: str, base_seed: int) -> None:
     """Recompute NSGA-II/III's parent populations of a history read from the storage as the
-    generations that first needed them computed them: each with a fresh sampler seeded with
+    generations that first needed them computed them: each with a sampler seeded with
     :func:`generation_seed` of that generation (NSGA-III's selection draws random numbers)."""
     if algorithm not in ("nsga2", "nsga3"):
         return
-    key = _r.make_sampler(algorithm, pop_size, 0, dists)._get_generation_key()
+    from .samplers import GENERATION_KEY
+
     first: dict[int, int] = {}
-    for t in work.get_trials(deepcopy=False):
-        h = t.system_attrs.get(key)
+    for t in history:
+        h = t.system_attrs.get(GENERATION_KEY)
         if h is not None:
             first[h] = min(first.get(h, 1 << 62), int(t.user_attrs.get("generation", 0)))
-    for h in sorted(first):
-        if h >= 1:
-            _r.make_sampler(algorithm, pop_size, generation_seed(base_seed, first[h]), dists) \
-                .get_parent_population(work, h)
+    proposer.warm([h for h in sorted(first) if h >= 1], lambda h: generation_seed(base_seed, first[h]))
 
 
 def _deterministic_loop(study, problem, shared: SharedStudy, index: int, res: WorkerResult, budget, time_budget,
-                        t0: float, front: _Front, state: dict, progress) -> None:
+                        t0: float, front: Front, state: LoopState, progress) -> None:
     """The deterministic mode: one generation at a time, the same for any number of workers.
 
     Generation g is proposed by every worker alike — the stored history of whole generations
@@ -438,12 +393,11 @@ def _deterministic_loop(study, problem, shared: SharedStudy, index: int, res: Wo
     store = shared.store
     pop_size = int(opt.population_size)
     n_obj = len(problem.objective_names)
-    variables, sizes, dists = _r._search_space(problem)
-    constraint_names = list(problem.constraint_names)
+    space = search_space(problem)
+    constraint_names = space.constraint_names
     n_chunks = int(shared.signature.get("deterministic_chunks") or deterministic_chunks(pop_size))
     base_seed = shared.base_seed
-    with _quiet_optuna():
-        work = optuna.create_study(directions=["minimize"] * n_obj, sampler=optuna.samplers.RandomSampler())
+    proposer = make_proposer(opt.algorithm, pop_size, generation_seed(base_seed, 0), space)
     ahead: list = []                 # evaluated trials stored at positions ≥ the current generation's start
 
     def poll() -> None:
@@ -454,22 +408,21 @@ def _deterministic_loop(study, problem, shared: SharedStudy, index: int, res: Wo
 
     poll()
     whole = len(ahead) if budget is not None and len(ahead) >= budget else (len(ahead) // pop_size) * pop_size
-    if whole:
-        work.add_trials(ahead[:whole])
-        del ahead[:whole]
-    _warm_deterministic(work, opt.algorithm, pop_size, base_seed, dists)
-    history = work.get_trials(deepcopy=False)
-    front.add(np.asarray([t.values for t in history if _r._is_feasible(t)], dtype=float).reshape(-1, n_obj))
-    state.update(n_eval=whole, n_feasible=sum(_r._is_feasible(t) for t in history))
+    history = ahead[:whole]
+    del ahead[:whole]
+    proposer.add(history)
+    _warm_deterministic(proposer, history, opt.algorithm, base_seed)
+    front.add(np.asarray([t.values for t in history if is_feasible(t)], dtype=float).reshape(-1, n_obj))
+    state.n_eval, state.n_feasible = whole, sum(is_feasible(t) for t in history)
     res.timings["setup"] = time.perf_counter() - t0
     logger.info("worker %d (deterministic, %d chunks per generation): study %r, %s, population %d, %d trial(s) "
                 "stored, budget %s trials / %s s, storage %s", index, n_chunks, shared.name, opt.algorithm, pop_size,
                 whole, budget, time_budget, shown_url(shared.url))
-    bar = _r.make_progress(progress, budget, initial=min(whole, budget or 0), desc=f"{shared.name}#{index}")
+    bar = make_progress(progress, budget, initial=min(whole, budget or 0), desc=f"{shared.name}#{index}")
     slowest = 0.0
     try:
         while True:
-            a = state["n_eval"]
+            a = state.n_eval
             if budget is not None and a >= budget:
                 res.stopped_by = "trials"
                 break
@@ -479,8 +432,10 @@ def _deterministic_loop(study, problem, shared: SharedStudy, index: int, res: Wo
             g = a // pop_size
             B = pop_size if budget is None else min(pop_size, budget - a)
             t_gen = time.perf_counter()
-            work.sampler = _r.make_sampler(opt.algorithm, pop_size, generation_seed(base_seed, g), dists)
-            asked, X, S = _r.propose(work, B, variables, sizes)
+            proposer.reseed(generation_seed(base_seed, g))
+            batch = proposer.propose(B)
+            X, S = batch.X, batch.S
+            outcomes: dict[int, dict] = {}
             told: set[int] = set()              # slots told in the working copy
             mine: set[int] = set()              # of them, evaluated here
             chunks = chunk_bounds(B, n_chunks)
@@ -492,7 +447,8 @@ def _deterministic_loop(study, problem, shared: SharedStudy, index: int, res: Wo
                 poll()
                 for j in range(min(len(ahead), B)):
                     if j not in told:
-                        _r.apply_outcome(work, asked[j], _r.stored_outcome(ahead[j], constraint_names))
+                        outcomes[j] = stored_outcome(ahead[j], constraint_names)
+                        proposer.tell(batch, j, outcomes[j])
                         told.add(j)
 
             def evaluate(c: int) -> None:
@@ -503,10 +459,11 @@ def _deterministic_loop(study, problem, shared: SharedStudy, index: int, res: Wo
                     return
                 t_eval = time.perf_counter()
                 idx = np.asarray(slots)
-                got = _r.evaluate_outcomes(problem, X[idx], None if S is None else S[idx], g, constraint_names,
-                                           n_obj, {"worker": index})
+                got = evaluate_outcomes(problem, X[idx], None if S is None else S[idx], g, constraint_names,
+                                        n_obj, {"worker": index})
                 for j, o in zip(slots, got):
-                    _r.apply_outcome(work, asked[j], o)
+                    outcomes[j] = o
+                    proposer.tell(batch, j, o)
                     told.add(j)
                     mine.add(j)
                 slowest = max(slowest, time.perf_counter() - t_eval)
@@ -515,14 +472,13 @@ def _deterministic_loop(study, problem, shared: SharedStudy, index: int, res: Wo
                 nonlocal n_mine_stored
                 absorb()
                 s0 = len(ahead)
-                run = []
+                run: list[int] = []
                 while s0 + len(run) < B and s0 + len(run) in mine:
                     run.append(s0 + len(run))
                 if not run:
                     return
                 t_commit = time.perf_counter()
-                trials = work.get_trials(deepcopy=False)
-                numbers = store.commit([trials[a + j] for j in run], budget, at=a + s0)
+                numbers = store.commit(proposer.finished(batch, run), budget, at=a + s0)
                 res.timings["commit"] += time.perf_counter() - t_commit
                 res.n_written += len(numbers)
                 n_mine_stored += len(numbers)
@@ -560,14 +516,13 @@ def _deterministic_loop(study, problem, shared: SharedStudy, index: int, res: Wo
                 time.sleep(POLL_S.get(shared.handle.kind, 0.02))
             del ahead[:B]
             res.n_dropped += len(mine) - n_mine_stored
-            history = work.get_trials(deepcopy=False)[a:a + B]
-            feasible = [t for t in history if _r._is_feasible(t)]
-            front.add(np.asarray([t.values for t in feasible], dtype=float).reshape(-1, n_obj))
-            state["n_eval"] = a + B
-            state["n_feasible"] += len(feasible)
+            feasible = [outcomes[j]["values"] for j in range(B) if outcomes[j]["feasible"]]
+            front.add(np.asarray(feasible, dtype=float).reshape(-1, n_obj))
+            state.n_eval = a + B
+            state.n_feasible += len(feasible)
             res.timings["generate"] += time.perf_counter() - t_gen
             record = GenerationRecord(generation=g, evaluations=B, trials_total=a + B, feasible=len(feasible),
-                                      feasible_total=state["n_feasible"], hypervolume=front.hypervolume,
+                                      feasible_total=state.n_feasible, hypervolume=front.hypervolume,
                                       best=front.best, wall_s=time.perf_counter() - t0)
             res.generations.append(record)
             bar.update(record)
@@ -579,7 +534,7 @@ def _set_threads(threads: int) -> None:
     try:
         import numba
 
-        numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
+        numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))  # type: ignore[attr-defined]  # numba makes its config at run time
     except Exception as e:  # noqa: BLE001 — no numba / threading layer already fixed: not fatal
         logger.debug("cannot set numba threads: %s", e)
 
@@ -651,7 +606,8 @@ def run_workers(study, problem, run_dir, *, storage_url=None, workers: int = 1, 
     run_dir = Path(run_dir)
     name = study.name
     lock = RunFolderLock(run_dir, shared=True).acquire()
-    info = session = None
+    info = None
+    session: dict[str, Any] | None = None   # this session's record in run.json
     try:
         info = read_run_json(run_dir)
         url, embedded = run_storage_url(run_dir, info, name, storage_url or study.storage, resume)
@@ -670,7 +626,7 @@ def run_workers(study, problem, run_dir, *, storage_url=None, workers: int = 1, 
         session = {"started_at": started_at, "stopped_at": None, "resumed_from": resumed_from if resume else None,
                    "mode": "workers", "workers": [{"index": k, "seed": worker_seed(base_seed, k)} for k in indices],
                    "trials_done": resumed_from, "status": "running", "notes": list(shared.notes)}
-        info = _r._run_info(info, name, url, embedded, opt.algorithm, int(opt.population_size), base_seed, budget,
+        info = run_info(info, name, url, embedded, opt.algorithm, int(opt.population_size), base_seed, budget,
                             time_budget)
         det = bool(shared.signature.get("deterministic"))
         info.update(mode="workers", deterministic=det,
@@ -712,7 +668,7 @@ def run_workers(study, problem, run_dir, *, storage_url=None, workers: int = 1, 
             result_study = optuna.load_study(study_name=name, storage=shared.handle.storage)
         everything, _ = SharedStore(shared.handle, study_id(result_study)).new_trials()   # the fast reader
         evaluated = [t for t in everything if is_evaluated_trial(t)]
-        n_feasible = sum(_r._is_feasible(t) for t in evaluated)
+        n_feasible = sum(is_feasible(t) for t in evaluated)
         info.update(status=status, stopped_at=session["stopped_at"], trials_done=n_done, n_feasible=n_feasible,
                     stopped_by=stopped_by, workers_registry=[dict(v, index=k) for k, v in store.worker_records().items()])
         write_run_json(run_dir, info)
@@ -757,7 +713,7 @@ def _run_children(shared: SharedStudy, indices, kwargs, progress, budget):
         p.start()
         send.close()
         procs[k] = (p, recv)
-    bar = _r.make_progress(progress, budget, desc=shared.name)
+    bar = make_progress(progress, budget, desc=shared.name)
     counter = _progress_counter(shared) if bar.enabled else None
     results, failures = [], []
     shown = 0
@@ -785,6 +741,7 @@ def _run_children(shared: SharedStudy, indices, kwargs, progress, budget):
                 del pending[k]
             if pending:
                 if bar.enabled:
+                    assert counter is not None and bar._bar is not None   # both made when the bar is enabled
                     n = counter()
                     if n > shown:
                         bar._bar.update(n - shown)
@@ -820,8 +777,10 @@ def _progress_counter(shared: SharedStudy):
     raw bytes (exodesign writes each trial as one ``{"op_code":4,…}`` line), not replayed."""
     if shared.handle.kind != "journal":
         return shared.store.n_evaluated
-    path = shared.handle.backend.file_path
-    state = {"pos": 0, "n": 0, "tail": b""}
+    backend = shared.handle.backend
+    assert backend is not None                   # a journal handle has its backend
+    path = backend.file_path
+    state: dict[str, Any] = {"pos": 0, "n": 0, "tail": b""}
 
     def count() -> int:
         with open(path, "rb") as f:

@@ -7,7 +7,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from ..actuators import get_size
-from ..evaluation import fit_table, margin_table
+from ..evaluation import fit_table, margin_table, muscle_limits
 from ..gait.population import intake_record
 from ..geometry import MUSCLE_NAMES
 from . import figures
@@ -157,8 +157,11 @@ def write_evaluation(result, out, *, formats=("parquet", "csv"), make_figures: b
         files.append("design.yaml")
         if make_figures:
             names = {"walking": "fig5_walking", "running": "fig6_running"}
+            lim = muscle_limits(result.design)            # the McKibben limits drawn (NaN: a muscle without a size)
             for g, r in result.gaits.items():
-                files += _save(figures.joint_and_length_change(r.kinematics, r.gait, g), tmp, names.get(g, f"fig_{g}"))
+                files += _save(figures.joint_and_length_change(r.kinematics, r.gait, g,
+                                                               limits=(lim["max_contraction"], lim["max_stretch"])),
+                               tmp, names.get(g, f"fig_{g}"))
                 h = float(np.mean(r.gait.height_m))
                 mean_cycle = np.asarray(r.gait.angles).mean(axis=0)
                 files += _save(figures.stick_figure(result.design, h, mean_cycle, phase_grid=r.gait.phase,

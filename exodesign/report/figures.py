@@ -32,7 +32,7 @@ def joint_and_length_change(kin, gait, gait_name: str, design_index: int = 0, li
     kin : Kinematics [B, S, T, 6]
     gait : GaitSet (S subjects, T samples)
     limits : (max contraction [6], max stretch [6]) fractions of rest length, or None: the McKibben
-        limits drawn as lines at ε = −max contraction and ε = +max stretch
+        limits drawn as lines at ε = −max contraction and ε = +max stretch (a NaN limit: none drawn)
     """
     x = 100.0 * np.asarray(gait.phase)
     eps = 100.0 * kin.length_change[design_index]           # [S, T, 6] %
@@ -50,6 +50,8 @@ def joint_and_length_change(kin, gait, gait_name: str, design_index: int = 0, li
                 same = np.isclose(limits[0][2 * j], limits[0][2 * j + 1]) and np.isclose(limits[1][2 * j], limits[1][2 * j + 1])
                 if same and m == 2 * j + 1:
                     break
+                if not (np.isfinite(limits[0][m]) and np.isfinite(limits[1][m])):
+                    continue                                    # a muscle without a catalogue size: no limit
                 color = "#c62828" if same else MUSCLE_COLORS[m]
                 who = "" if same else f" {m + 1}"
                 ax2.axhline(-100.0 * limits[0][m], color=color, lw=1.0, ls=(0, (4, 2)),

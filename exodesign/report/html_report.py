@@ -4,7 +4,8 @@
 :func:`exodesign.optimize.views.run_views` computed (SI inside; this module converts to the
 display units, each labelled: objectives as in ``markdown.DISPLAY``, length changes in % of rest
 length, margins in percentage points, lengths in mm, heights in cm, angles in degrees). Plotly's
-JavaScript is embedded (``plotly.offline.get_plotlyjs``): the page needs no network.
+JavaScript is embedded (``plotly.offline.get_plotlyjs``): the page needs no network; the frame and
+the shared style are :mod:`exodesign.report.html_page`'s (as ``sweep.html``'s).
 
 The page: the front zoomed (each objective pair and a 3-D view; dominated and infeasible trials
 faded, hidden by a toggle or a legend click), parallel coordinates of objectives and design
@@ -17,7 +18,6 @@ selected trial (``data-selected-design``: its key, ``data-compare``: every key s
 from __future__ import annotations
 
 import html
-import json
 import shlex
 from itertools import combinations
 from pathlib import Path
@@ -28,6 +28,7 @@ from ..files import write_text
 from ..geometry import MUSCLE_NAMES
 from ..optimize import pareto as P
 from .figures import MUSCLE_COLORS
+from .html_page import html_page, rounded as _r
 from .markdown import DISPLAY, objective_text
 
 #: The page's file name in a run folder.
@@ -41,14 +42,6 @@ ZOOM_MARGIN = 0.15
 
 
 # ---- numbers for the page -------------------------------------------------------------------------
-def _r(x, nd: int):
-    """``x`` rounded to ``nd`` decimals as nested lists (NaN/inf → None)."""
-    a = np.round(np.asarray(x, dtype=np.float64), nd)
-    if a.ndim == 0:
-        return float(a) if np.isfinite(a) else None
-    return [_r(v, nd) for v in a] if a.ndim > 1 else [float(v) if np.isfinite(v) else None for v in a]
-
-
 def _mm(x):
     """Positions or lengths [m] → mm, 0.1 mm."""
     return _r(1000.0 * np.asarray(x, dtype=np.float64), 1)
@@ -410,15 +403,8 @@ def page_data(run_dir, analysis, views) -> tuple[dict, dict, str]:
     return data, figures, _pareto_table_html(a, designs, order) if order else "<p>No design to show.</p>"
 
 
-def _json(obj) -> str:
-    """JSON for a <script type="application/json"> element."""
-    return json.dumps(obj, separators=(",", ":"), allow_nan=False).replace("</", "<\\/")
-
-
 def render_report_html(run_dir, analysis, views) -> str:
     """The page's HTML (Plotly's JavaScript embedded)."""
-    from plotly.offline import get_plotlyjs
-
     data, figures, table_html = page_data(run_dir, analysis, views)
     a = analysis
     n_front = len(figures["fronts"])
@@ -446,16 +432,8 @@ generation, in the minimised form, up to the reference point of <code>exodesign.
 <button id='play'>pause</button> <span id='phase-readout'></span></div>
 <div id='columns'></div></section>
 """
-    return f"""<!DOCTYPE html>
-<html lang="en"><head><meta charset="utf-8"><title>exodesign — {html.escape(a.study.name)}</title>
-<style>{_CSS}</style>
-<script>{get_plotlyjs()}</script>
-</head><body data-selected-trial="" data-ready="0">{body}
-<script type="application/json" id="exo-data">{_json(data)}</script>
-<script type="application/json" id="exo-figures">{_json(figures)}</script>
-<script>{_JS}</script>
-</body></html>
-"""
+    return html_page(f"exodesign — {a.study.name}", body, css=_CSS, data={"exo-data": data, "exo-figures": figures},
+                     script=_JS, body_attrs='data-selected-trial="" data-ready="0"')
 
 
 def write_report_html(run_dir, analysis, views) -> str:
@@ -464,15 +442,9 @@ def write_report_html(run_dir, analysis, views) -> str:
 
 
 _CSS = """
-body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;margin:0 1.5em 2em;color:#222;background:#fff}
-h1{font-size:1.4em;margin:.6em 0 .2em} h2{font-size:1.15em;border-bottom:1px solid #ddd;margin-top:1.4em}
-.note{color:#555;font-size:.9em} code{background:#f3f3f3;padding:0 .2em;border-radius:3px}
 .grid.fronts{display:grid;grid-template-columns:repeat(auto-fill,minmax(460px,1fr));gap:8px}
-table{border-collapse:collapse;font-size:.85em} th,td{border:1px solid #ddd;padding:2px 6px;text-align:right}
-th{background:#f6f6f6;position:sticky;top:0} td:first-child,th:first-child{text-align:left}
 #pareto-table tbody tr{cursor:pointer} #pareto-table tbody tr:hover{background:#fff4e0}
 #pareto-table tr.selected{background:#ffe0e0;font-weight:600} #pareto-table tr.compared{background:#efe6ff}
-td.ok{color:#1a7f37} td.bad{color:#c62828;font-weight:600}
 .controls{margin:.4em 0} .controls label{margin-right:.8em}
 #columns{display:grid;gap:14px} .col{border-top:4px solid #d62728;padding-top:4px;min-width:0}
 .col h3{font-size:1em;margin:.3em 0} .col .close{float:right;cursor:pointer;border:none;background:none;font-size:1.1em}

@@ -16,9 +16,10 @@ import pandas as pd
 from ..files import atomic_directory, write_csv, write_json, write_text
 from ..geometry import MUSCLE_NAMES
 from ..optimize import pareto as P
-from .markdown import DISPLAY, fmt_mm, fmt_num, fmt_pct, md_table, objective_text, save_fig
+from .markdown import DISPLAY, fmt_mm, fmt_num, md_table, objective_text, save_fig
 from .output import package_versions
 from .size_chart import SHORT, fmt_cm, short_list, size_chart_markdown
+from .sweep_html import SWEEP_HTML, fixed_value_text as _fixed_value, write_sweep_html
 
 COLORS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b"]
 
@@ -295,8 +296,9 @@ def write_sweep_folder(result, *, figures: bool = True, t_start: float | None = 
         "notes": result.notes,
         "versions": package_versions(),
     }
-    files += ["sweep.md", "sweep.json"]
+    files += [SWEEP_HTML, "sweep.md", "sweep.json"]
     summary["files"] = files
+    write_sweep_html(result, design_files)
     write_text(out / "sweep.md", sweep_markdown(result, summary, fig_files, design_files))
     write_json(out / "sweep.json", summary)
     return summary
@@ -417,20 +419,3 @@ def sweep_markdown(result, summary, fig_files, design_files) -> str:
     s += "- `designs/` (one YAML per size), `figures/` (PNG + PDF), `h<cm>/` (one run folder per height)\n"
     s += "\nColumns and method: `docs/sweep_sizes.md`.\n"
     return s
-
-
-def _fixed_value(check, k, c) -> str:
-    q = check.constraint_names.index(c)
-    fam, _, name = c.partition(".")
-    v = check.G[k, q]
-    if fam in ("contraction", "stretch"):
-        m = MUSCLE_NAMES.index(name)
-        lim = (check.contraction_limit if fam == "contraction" else check.stretch_limit)[m]
-        return f"{fmt_pct(v + lim)} > {fmt_pct(lim, 0)}"
-    if fam == "tendon_min":
-        return f"shortest tendon {fmt_mm(check.tendon_bounds_m[0] - v)} mm < {fmt_mm(check.tendon_bounds_m[0], 0)} mm"
-    if fam == "tendon_max":
-        return f"longest tendon {fmt_mm(v + check.tendon_bounds_m[1])} mm > {fmt_mm(check.tendon_bounds_m[1], 0)} mm"
-    if fam == "moment_arm":
-        return f"+{1000 * v:.2f} mm short"
-    return f"capacity {100 * (1 - v):.1f} % of the requirement"

@@ -52,3 +52,32 @@ def test_pdf_is_a_pdf(figure_run, stem):
     data = (figure_run / f"{stem}.pdf").read_bytes()
     assert data.startswith(b"%PDF-") and b"%%EOF" in data[-64:]
     assert len(data) > 5_000
+
+
+def test_length_change_figures_draw_the_mckibben_limits(population, tmp_path, monkeypatch):
+    """`exodesign evaluate`'s Fig. 5/6: a line at ε = −max contraction and one at +max stretch of
+    the design's muscles (the paper preset: 25 % and 4 %), as the run report's figures."""
+    import matplotlib.pyplot as plt
+
+    from exodesign.evaluation import evaluate_design, muscle_limits
+    from exodesign.presets import paper_design
+    from exodesign.report import evaluation_report
+
+    design = paper_design()
+    gaitsets = {g: population.gait(g).select(mask=np.arange(population.gait(g).n_subjects) < 2)
+                for g in population.gaits}
+    lines = {}
+
+    def save(fig, folder, stem):                  # the figures' constant lines, not the files
+        lines[stem] = {round(float(ln.get_ydata()[0]), 6) for ax in fig.axes for ln in ax.get_lines()
+                       if len(set(np.atleast_1d(ln.get_ydata()))) == 1}
+        plt.close(fig)
+        return []
+
+    monkeypatch.setattr(evaluation_report, "_save", save)
+    evaluation_report.write_evaluation(evaluate_design(design, gaitsets), tmp_path / "out", formats=("csv",))
+    lim = muscle_limits(design)
+    want = {round(-100 * v, 6) for v in lim["max_contraction"]} | {round(100 * v, 6) for v in lim["max_stretch"]}
+    assert want == {-25.0, 4.0}
+    for stem in ("fig5_walking", "fig6_running"):
+        assert want <= lines[stem], (stem, lines[stem])

@@ -1,7 +1,6 @@
 """Bad input: one-line InputError naming the file and the field, nothing written."""
 from __future__ import annotations
 
-import csv
 
 import pytest
 

@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import re
 import shutil
-import warnings
 
 import numpy as np
 import pytest

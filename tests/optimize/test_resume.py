@@ -217,7 +217,7 @@ _CHILD = textwrap.dedent("""
 """)
 
 
-@pytest.mark.parametrize("pop, budget, delay, kill_after", [(10, 400, 0.03, 40), (50, 3000, 0.0, 300)])
+@pytest.mark.parametrize("pop, budget, delay, kill_after", [(10, 400, 0.03, 40), (50, 20000, 0.0, 300)])
 def test_sigkill_mid_run_then_resume_loses_and_repeats_nothing(tmp_path, pop, budget, delay, kill_after):
     """Kill -9 while evaluating (slow problem) or while bookkeeping/writing (fast problem)."""
     run = tmp_path / "run"
@@ -231,10 +231,9 @@ def test_sigkill_mid_run_then_resume_loses_and_repeats_nothing(tmp_path, pop, bu
         n = 0
         while time.time() < deadline:
             if journal.exists() and journal.stat().st_size:
-                try:
-                    n = len(_read_journal(journal).get("t", []))
-                except Exception:   # noqa: BLE001 — the study record may not be there yet
-                    n = 0
+                # trial records so far (one create-trial line each), counted in the raw bytes: the
+                # fast problem writes thousands of trials a second
+                n = journal.read_bytes().count(b'\n{"op_code":4,')
                 if n >= kill_after:
                     break
             if proc.poll() is not None:

@@ -9,10 +9,11 @@ import pytest
 from optuna.samplers import NSGAIISampler
 from optuna.trial import TrialState
 
-from exodesign.optimize import runner
+from exodesign.optimize import samplers
 from exodesign.optimize.progress import Progress, make_progress
 from exodesign.optimize.pareto import REFERENCE_POINT, study_reference_point
-from exodesign.optimize.runner import GenerationRecord, run_study
+from exodesign.optimize.loop import GenerationRecord
+from exodesign.optimize.runner import run_study
 from exodesign.optimize.storage import load_run_study
 
 from ._synthetic import SyntheticProblem, synthetic_study
@@ -65,9 +66,10 @@ def test_constraints_and_attrs_stored(tmp_path):
         ev = problem.evaluate(x)
         assert t.values == pytest.approx(ev.F[0].tolist(), abs=0, rel=1e-15)
         assert [t.constraints[c] for c in problem.constraint_names] == pytest.approx(ev.G[0].tolist(), rel=1e-15)
-        assert t.user_attrs["feasible"] == bool(ev.feasible[0])
-        assert t.user_attrs["total_violation"] == pytest.approx(float(ev.total_violation[0]))
-        assert t.user_attrs["rest_length_m"] == pytest.approx(ev.rest_length[0].tolist())
+        # feasibility, total violation (trials table) and rest lengths (report) follow from the
+        # constraints and the design: the only user attr per trial is the runner's generation
+        assert all(v <= 0 for v in t.constraints.values()) == bool(ev.feasible[0])
+        assert set(t.user_attrs) == {"generation"}
         assert isinstance(t.distributions[names[0]], optuna.distributions.FloatDistribution)
     meta = stored.user_attrs["exodesign"]
     assert meta["variables"] == names and meta["constraints"] == list(problem.constraint_names)
@@ -77,14 +79,14 @@ def test_best_trials_only_feasible_and_nsga_sees_constraints(tmp_path):
     problem = SyntheticProblem()
     res = run_study(synthetic_study(population_size=20, trials=200), problem, tmp_path / "run", progress=False)
     stored = _journal_study(tmp_path / "run")
-    infeasible = [t for t in stored.trials if not t.user_attrs["feasible"]]
+    infeasible = [t for t in stored.trials if not all(v <= 0 for v in t.constraints.values())]
     assert infeasible, "the test needs infeasible trials"
     best = stored.best_trials
     assert best and all(all(v <= 0 for v in t.constraints.values()) for t in best)
     # constrained domination: the population is driven into the feasible region
     first, last = res.generations[0], res.generations[-1]
     assert first.feasible_share < 0.8 and last.feasible_share > 0.9
-    assert res.n_feasible == sum(t.user_attrs["feasible"] for t in stored.trials)
+    assert res.n_feasible == len(stored.trials) - len(infeasible)
     assert last.hypervolume > 0 and res.hypervolume == last.hypervolume
     hv = [g.hypervolume for g in res.generations]
     assert all(b >= a - 1e-12 for a, b in zip(hv, hv[1:])), "hypervolume of the front so far never drops"
@@ -116,7 +118,8 @@ def test_fast_samplers_propose_what_stock_optuna_proposes(tmp_path, monkeypatch,
                 return optuna.samplers.NSGAIIISampler(population_size=pop, seed=seed)
         return NSGAIISampler(population_size=pop, seed=seed)
 
-    monkeypatch.setattr(runner, "make_sampler", stock)
+    monkeypatch.setattr(samplers, "make_sampler", stock)
+    monkeypatch.setattr(samplers, "NATIVE_NSGA2", False)
     slow = run_study(synthetic_study(trials=50, seed=5, algorithm=algorithm), SyntheticProblem(sizes=True),
                      tmp_path / "stock", progress=False)
     assert _signature(fast.study.trials) == _signature(slow.study.trials)
@@ -143,8 +146,8 @@ def test_resume_recomputes_the_parents_optuna_used():
     assert sorted(original) == list(range(1, 12))
     copy = optuna.create_study(directions=["minimize"] * 2)
     copy.add_trials(study.get_trials())
-    sampler = runner.make_sampler("nsga2", 8, 123, space)
-    runner._warm_ga_sampler(sampler, copy)
+    sampler = samplers.make_sampler("nsga2", 8, 123, space)
+    samplers.warm_ga_sampler(sampler, copy)
     for g, ids in original.items():
         assert sorted(t.number for t in sampler.get_parent_population(copy, g)) == ids   # ids == numbers here
 
@@ -220,7 +223,7 @@ def test_real_problem_interface(tmp_path):
     stored = load_run_study(tmp_path / "run")
     t = stored.trials[-1]
     assert set(t.constraints) == set(problem.constraint_names)
-    assert len(t.user_attrs["rest_length_m"]) == 6
+    assert set(t.user_attrs) == {"generation"}
     assert set(t.params) == set(problem.space.names)
 
 
@@ -244,3 +247,19 @@ def test_progress_quiet_without_terminal(capsys):
     err = capsys.readouterr().err
     assert "gen=3" in err and "hv=0.5" in err and "feasible=50.0%" in err
     assert isinstance(bar, Progress)
+
+
+def test_journal_records_replay_to_the_trials_held_in_memory(tmp_path):
+    """The journal commit puts FrozenTrials into the storage's replay state instead of replaying
+    its own lines: they equal, field by field, what plain optuna reads back from the file — every
+    trial, values, named constraints, params, distributions, attrs, datetimes, ids."""
+    res = run_study(synthetic_study(population_size=10, trials=95, seed=3),
+                    SyntheticProblem(sizes=True, nan_share=0.2), tmp_path / "run", progress=False)
+    held = res.study.get_trials(deepcopy=False)
+    plain = _journal_study(tmp_path / "run").get_trials(deepcopy=False)
+    assert len(held) == len(plain) == 95
+    assert {t.state for t in plain} == {TrialState.COMPLETE, TrialState.FAIL}
+    for a, b in zip(held, plain):
+        assert a.__dict__ == b.__dict__
+    line = (tmp_path / "run" / "study.journal").read_bytes().splitlines()[-1]
+    assert line.startswith(b'{"op_code":4,') and b" " not in line.split(b'"params"')[0][:200]

@@ -1,7 +1,6 @@
 """A tiny real study and an optuna study filled by ask/tell (no runner involved)."""
 from __future__ import annotations
 
-import numpy as np
 import optuna
 
 from exodesign.optimize.pareto import design_inputs

@@ -1,4 +1,5 @@
-"""The small run of tests/optimize_report (80 trials of a tiny study) and one headless Chromium.
+"""The small run of tests/optimize_report (80 trials of a tiny study), the small sweep of tests/sweep
+(3 heights, 30 trials each) and one headless Chromium.
 
 The browser is Debian's ``chromium`` (``.ci/run`` installs it), driven by Playwright for Python
 (no ``playwright install``); every page is opened offline, every request but the page's own is
@@ -12,6 +13,7 @@ from pathlib import Path
 import pytest
 
 from tests.optimize_report.conftest import Run, run, tiny_problem, tiny_study  # noqa: F401 - the same small run
+from tests.sweep.conftest import study_file, sweep  # noqa: F401 - the same small sweep
 
 CHROMIUM = os.environ.get("EXODESIGN_CHROMIUM", "/usr/bin/chromium")
 CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",

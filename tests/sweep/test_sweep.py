@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import json
-import time
+import shutil
 
 import numpy as np
 import pandas as pd
@@ -14,20 +14,11 @@ from exodesign.geometry import Design
 from exodesign.sweep import height_label, parse_heights, run_sweep
 
 FILES = ("sweep.csv", "sweep_pareto.csv", "fixed_design.csv", "fixed_design.yaml", "sizes_standing.csv",
-         "sizes_shared.csv", "sweep.md", "sweep.json")
+         "sizes_shared.csv", "sweep.md", "sweep.html", "sweep.json")
 FIGURES = ("sweep_velocity", "sweep_contraction", "sweep_lengths", "sweep_runs", "sweep_pareto", "fixed_design",
            "size_charts")
 RUN_FILES = ("run.json", "study.journal", "metadata.json", "report.md", "pareto_both.csv", "trials.parquet",
              "sweep_height.json", "study.resolved.yaml")
-
-
-@pytest.fixture(scope="module")
-def sweep(study_file, tmp_path_factory):
-    out = tmp_path_factory.mktemp("sweep") / "tiny"
-    lines = []
-    t0 = time.perf_counter()
-    path = run_sweep(study_file, "150:190:20", out, trials=30, log=lines.append)
-    return path, lines, time.perf_counter() - t0
 
 
 def test_sweep_over_three_heights_writes_every_file(sweep):
@@ -119,8 +110,9 @@ def test_the_fixed_design_is_the_middle_heights_recommended_one(sweep):
     assert len(csv) == 41 and csv.loc[csv["height_cm"] > 170.5, "feasible"].eq(False).all()
 
 
-def test_a_second_run_reuses_the_height_folders(sweep, study_file):
-    out, _, first = sweep
+def test_a_second_run_reuses_the_height_folders(sweep, study_file, tmp_path):
+    out = tmp_path / "copy"                          # the shared sweep folder stays as it is
+    shutil.copytree(sweep[0], out)
     before = {h: (out / h / "study.journal").stat().st_mtime_ns for h in ("h150", "h170", "h190")}
     lines = []
     run_sweep(study_file, "150:190:20", out, trials=30, log=lines.append, figures=False, sizes=False)

@@ -12,7 +12,7 @@ from exodesign.anthropometry import PAPER_MEAN_HEIGHT_M, segment_lengths
 from exodesign.errors import DesignError
 from exodesign.geometry import Attachment, Design
 from exodesign.kinematics import design_tendon_lengths, standing_path_lengths, with_tendons_from_standing
-from exodesign.presets import PAPER_REST_LENGTHS, paper_design
+from exodesign.presets import PAPER_REST_LENGTHS
 
 from ..conftest import random_design
 

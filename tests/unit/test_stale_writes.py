@@ -5,7 +5,7 @@ import os
 import subprocess
 import sys
 
-from exodesign.paths import remove_stale, temp_path
+from exodesign.files import remove_stale, temp_path
 
 
 def dead_pid() -> int:

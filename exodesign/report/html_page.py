@@ -1,0 +1,51 @@
+"""The frame of the toolkit's offline pages (``report.html``, ``sweep.html``): one self-contained
+HTML file, Plotly's JavaScript embedded (``plotly.offline.get_plotlyjs``, no network), the page's
+numbers in ``<script type="application/json">`` elements, the shared style."""
+from __future__ import annotations
+
+import html
+import json
+
+import numpy as np
+
+#: Style shared by the pages (each adds its own).
+BASE_CSS = """
+body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;margin:0 1.5em 2em;color:#222;background:#fff}
+h1{font-size:1.4em;margin:.6em 0 .2em} h2{font-size:1.15em;border-bottom:1px solid #ddd;margin-top:1.4em}
+.note{color:#555;font-size:.9em} code{background:#f3f3f3;padding:0 .2em;border-radius:3px}
+table{border-collapse:collapse;font-size:.85em} th,td{border:1px solid #ddd;padding:2px 6px;text-align:right}
+th{background:#f6f6f6;position:sticky;top:0} td:first-child,th:first-child{text-align:left}
+td.ok{color:#1a7f37} td.bad{color:#c62828;font-weight:600}
+"""
+
+
+def rounded(x, nd: int):
+    """``x`` rounded to ``nd`` decimals as nested lists (NaN/inf → None)."""
+    a = np.round(np.asarray(x, dtype=np.float64), nd)
+    if a.ndim == 0:
+        return float(a) if np.isfinite(a) else None
+    return [rounded(v, nd) for v in a] if a.ndim > 1 else [float(v) if np.isfinite(v) else None for v in a]
+
+
+def script_json(obj) -> str:
+    """JSON for a <script type="application/json"> element."""
+    return json.dumps(obj, separators=(",", ":"), allow_nan=False).replace("</", "<\\/")
+
+
+def html_page(title: str, body: str, *, css: str = "", data: dict | None = None, script: str = "",
+              body_attrs: str = "") -> str:
+    """The whole page: ``title`` (escaped here), ``body`` (HTML), the style (:data:`BASE_CSS` and
+    ``css``), plotly.js, each ``data`` item as ``<script type="application/json" id=key>`` and the
+    page's ``script`` last."""
+    from plotly.offline import get_plotlyjs
+
+    blocks = "".join(f'<script type="application/json" id="{html.escape(k)}">{script_json(v)}</script>\n'
+                     for k, v in (data or {}).items())
+    return f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>{html.escape(title)}</title>
+<style>{BASE_CSS}{css}</style>
+<script>{get_plotlyjs()}</script>
+</head><body{' ' + body_attrs if body_attrs else ''}>{body}
+{blocks}<script>{script}</script>
+</body></html>
+"""
