@@ -346,10 +346,6 @@ class RunAnalysis:
     warnings: list
     views: dict | None = None
 
-    @property
-    def any_feasible(self) -> bool:
-        return bool(self.table["feasible"].any()) if len(self.table) else False
-
 
 def _read_back(design, source: str):
     """``design`` as its YAML file gives it back (the file's floats, its schema's checks)."""

@@ -59,10 +59,6 @@ def height_colors(n: int) -> list[str]:
     return list(sample_colorscale("Viridis", [i / max(n - 1, 1) for i in range(n)])) if n else []
 
 
-def _cm(h_m) -> str:
-    return fmt_cm(h_m)
-
-
 def _layout(height: int, **kw) -> dict:
     return {"height": height, "template": "plotly_white", "margin": {"l": 70, "r": 20, "t": 36, "b": 45},
             "hovermode": "closest", **kw}
@@ -86,7 +82,7 @@ def _fronts(result) -> list[dict]:
             rec = r.row.get("recommended_trial") if r.row.get("recommended_feasible") else None
             star = np.array([rec is not None and int(n) == int(rec) for n in number])
             data.append({
-                "type": "scatter", "mode": "markers", "name": f"{_cm(r.height_m)} cm ({len(sub)})", "meta": r.label,
+                "type": "scatter", "mode": "markers", "name": f"{fmt_cm(r.height_m)} cm ({len(sub)})", "meta": r.label,
                 "x": rounded(DISPLAY[a][0] * sub[P.OBJECTIVE_COLUMNS[a]].to_numpy(float), 6),
                 "y": rounded(DISPLAY[b][0] * sub[P.OBJECTIVE_COLUMNS[b]].to_numpy(float), 6),
                 "text": [f"{r.label} trial {int(n)}" + (" ★ recommended" if s else "") for n, s in zip(number, star)],
@@ -112,7 +108,7 @@ def _runs_table(result) -> str:
         if r.status != "skipped":
             page = "report.html" if (out / r.label / "report.html").exists() else "report.md"
             link = f"<a href='{html.escape(r.label)}/{page}'>{html.escape(r.label)}/{page}</a>"
-        s += (f"<tr data-height='{_cm(r.height_m)}'><td>{_cm(r.height_m)}</td><td>{html.escape(r.status)}"
+        s += (f"<tr data-height='{fmt_cm(r.height_m)}'><td>{fmt_cm(r.height_m)}</td><td>{html.escape(r.status)}"
               + (f" ({html.escape(r.note)})" if r.note else "") + f"</td><td>{r.n_feasible} / {r.n_trials}</td>"
               f"<td>{r.pareto_sizes.get('both', 0) if r.status != 'skipped' else '–'}</td>"
               f"<td>{'–' if hv is None else f'{hv:.5g}'}</td><td>{'none' if rec is None else int(rec)}</td>"
@@ -126,7 +122,7 @@ def _ends(b, word: str) -> str:
     if b.height_m is None:
         return f"end of the grid ({word})"
     what = ", ".join(b.fails) if b.fails else "only a sub-range fails"
-    return f"{_cm(b.height_m)} cm fails: {what}"
+    return f"{fmt_cm(b.height_m)} cm fails: {what}"
 
 
 def _size_chart_figure(charts) -> dict:
@@ -142,7 +138,7 @@ def _size_chart_figure(charts) -> dict:
         half = float(np.diff(grid).min() / 2) if len(grid) > 1 else 1.0
         for z in ch.sizes:
             a, b = 100 * z.height_range_m[0] - half, 100 * z.height_range_m[1] + half
-            rng = f"{_cm(z.height_range_m[0])}–{_cm(z.height_range_m[1])} cm"
+            rng = f"{fmt_cm(z.height_range_m[0])}–{fmt_cm(z.height_range_m[1])} cm"
             data.append({"type": "bar", "orientation": "h", "y": [label], "x": [round(b - a, 6)], "base": [round(a, 6)],
                          "name": f"{rule} size {z.number}", "meta": f"{rule}:{z.number}", "showlegend": False,
                          "marker": {"color": COLORS[(z.number - 1) % len(COLORS)], "opacity": 0.75,
@@ -156,7 +152,7 @@ def _size_chart_figure(charts) -> dict:
                          "x": [2 * half] * len(ch.uncovered_m), "base": [100 * u - half for u in ch.uncovered_m],
                          "name": f"{rule}: not served", "meta": f"{rule}:uncovered", "showlegend": False,
                          "marker": {"color": "#d9d9d9", "pattern": {"shape": "/"}, "line": {"color": "#888", "width": 1}},
-                         "hovertext": [f"{_cm(u)} cm: no candidate serves it" for u in ch.uncovered_m],
+                         "hovertext": [f"{fmt_cm(u)} cm: no candidate serves it" for u in ch.uncovered_m],
                          "hoverinfo": "text"})
     return {"data": data, "layout": _layout(110 + 70 * max(len(rows), 1), barmode="overlay",
                                             xaxis={"title": {"text": "body height [cm] (changeovers drawn midway "
@@ -172,9 +168,9 @@ def _size_table(rule, ch, design_files: dict) -> str:
          f"<th>geometry</th><th>rest lengths [mm] ({order})</th><th>{tendon}</th><th>ends above</th>"
          f"<th>ends below</th><th>design file</th></tr></thead><tbody>")
     for z in ch.sizes:
-        rng = f"{_cm(z.height_range_m[0])}–{_cm(z.height_range_m[1])}"
+        rng = f"{fmt_cm(z.height_range_m[0])}–{fmt_cm(z.height_range_m[1])}"
         if z.sized_on_m and tuple(z.sized_on_m) != tuple(z.height_range_m):
-            rng += f" (lengths sized for {_cm(z.sized_on_m[0])}–{_cm(z.sized_on_m[1])})"
+            rng += f" (lengths sized for {fmt_cm(z.sized_on_m[0])}–{fmt_cm(z.sized_on_m[1])})"
         if z.standing_length_change is not None:
             t = " / ".join(f"{100 * v:+.1f}" for v in z.standing_length_change)
         elif z.shared_tendon is not None:
@@ -189,7 +185,7 @@ def _size_table(rule, ch, design_files: dict) -> str:
             return f"<td class='{'bad' if b.height_m is not None else 'ok'} ends'>{cell}</td>"
 
         f = design_files.get(z.number)
-        s += (f"<tr data-size='{z.number}' data-min-cm='{_cm(z.height_range_m[0])}' data-max-cm='{_cm(z.height_range_m[1])}'>"
+        s += (f"<tr data-size='{z.number}' data-min-cm='{fmt_cm(z.height_range_m[0])}' data-max-cm='{fmt_cm(z.height_range_m[1])}'>"
               f"<td>{z.number}</td><td class='range'>{rng}</td><td>{html.escape(z.candidate_name)}</td>"
               f"<td>{' / '.join(fmt_mm(v, 0) for v in z.rest_length)}</td><td>{t}</td>"
               f"{ends(z.upper, 'above')}{ends(z.lower, 'below')}<td>{'–' if f is None else f'<code>{html.escape(f)}</code>'}</td></tr>")
@@ -204,7 +200,7 @@ def _sizes_html(result, design_files) -> str:
         n = ch.n_sizes
         s += (f"<h3>{html.escape(rule)} tendons: {n} size{'s' if n != 1 else ''}</h3><p class='note'>"
               f"{len(ch.candidate_names)} candidate geometries over {len(ch.heights_m)} grid heights"
-              + (f"; not served: {', '.join(_cm(u) for u in ch.uncovered_m)} cm" if ch.uncovered_m else "")
+              + (f"; not served: {', '.join(fmt_cm(u) for u in ch.uncovered_m)} cm" if ch.uncovered_m else "")
               + ". A range ends where the size's geometry, re-sized for its range plus one grid step, fails: "
                 "the constraints named (details: click).</p>")
         s += _size_table(rule, ch, design_files.get(rule) or {}) if ch.sizes else "<p><b>No candidate is feasible.</b></p>"
@@ -297,17 +293,17 @@ def _fixed_html(result) -> str:
     label = re.sub(r"`([^`]*)`", r"<code>\1</code>", html.escape(str(info.get("label", check.design_name))))
     s = (f"<p>Design: {label} (<code>fixed_design.yaml</code>; "
          f"tendons <b>{html.escape(str(info.get('tendon', '')))}</b>). Its rest lengths are NOT re-sized: at each "
-         f"height ({_cm(check.heights_m[0])}–{_cm(check.heights_m[-1])} cm, {len(check.heights_m)} heights) the "
+         f"height ({fmt_cm(check.heights_m[0])}–{fmt_cm(check.heights_m[-1])} cm, {len(check.heights_m)} heights) the "
          "wearers' worst contraction and stretch are checked against the limits, the tendons against "
          f"{fmt_mm(check.tendon_bounds_m[0], 0)}–{fmt_mm(check.tendon_bounds_m[1], 0)} mm, the moment arms and the "
          "torque requirements.</p>")
     rng = info.get("feasible_range_m")
     if rng is None:
         s += (f"<p id='fixed-verdict'><b>Feasible at no height.</b> Least violated at "
-              f"{_cm(info.get('least_violated_m'))} cm: " + ", ".join(
+              f"{fmt_cm(info.get('least_violated_m'))} cm: " + ", ".join(
                   f"<code>{html.escape(c)}</code>" for c in info.get("least_violated_fails", [])) + ".</p>")
     else:
-        s += (f"<p id='fixed-verdict'><b>Feasible from {_cm(rng[0])} to {_cm(rng[1])} cm</b> ({info['n_feasible']} "
+        s += (f"<p id='fixed-verdict'><b>Feasible from {fmt_cm(rng[0])} to {fmt_cm(rng[1])} cm</b> ({info['n_feasible']} "
               f"of {info['n_heights']} heights feasible in all).</p><ul>")
         for side, word in (("fails_below", "below"), ("fails_above", "above")):
             f = info.get(side)
@@ -316,7 +312,7 @@ def _fixed_html(result) -> str:
                 continue
             k = int(np.argmin(np.abs(check.heights_m - f["height_m"])))
             more = len(f["fails"]) - 4
-            s += (f"<li>{word}: first fails at <b>{_cm(f['height_m'])} cm</b> — "
+            s += (f"<li>{word}: first fails at <b>{fmt_cm(f['height_m'])} cm</b> — "
                   + ", ".join(f"<code>{html.escape(c)}</code> ({html.escape(fixed_value_text(check, k, c))})"
                               for c in f["fails"][:4])
                   + (f" and {more} more (worst first)" if more > 0 else "") + "</li>")
@@ -339,7 +335,7 @@ def render_sweep_html(result, design_files: dict | None = None) -> str:
             + ")" if result.mode == "rescale" else "population binned by height")
     body = f"""
 <header><h1>exodesign sweep — {html.escape(study.name)}</h1>
-<p>Heights {', '.join(_cm(h) for h in result.heights_m)} cm; {mode}; per height
+<p>Heights {', '.join(fmt_cm(h) for h in result.heights_m)} cm; {mode}; per height
 <code>{html.escape(study.optimizer.algorithm)}</code>, up to {n_trials} trials (run folders <code>h&lt;cm&gt;/</code>).
 Objectives in display units, heights in cm, length changes in % of rest length, lengths in mm.</p>
 <p class='note'>Command: <code>{html.escape(result.command)}</code></p>{notes}</header>

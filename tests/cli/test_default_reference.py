@@ -5,10 +5,14 @@ from __future__ import annotations
 
 import gzip
 import json
+from pathlib import Path
 
 import pytest
+import yaml
 
 from .data.make_default_reference import REFERENCE, digest, run_summary, trial_rows
+
+STUDY = Path(__file__).parents[2] / "studies" / "default.yaml"
 
 
 @pytest.fixture(scope="module")
@@ -26,7 +30,8 @@ def test_every_trial_as_the_reference(reference, fresh):
     assert fresh["param_names"] == reference["param_names"]
     assert fresh["constraint_names"] == reference["constraint_names"]
     rows = fresh["rows"]
-    assert len(rows) == len(reference["digests"]) == 5000
+    budget = yaml.safe_load(STUDY.read_text())["optimizer"]["trials"]
+    assert len(rows) == len(reference["digests"]) == budget
     first = rows[:len(reference["first_rows"])]
     assert first == reference["first_rows"]          # exact floats, shown in full on a failure
     assert rows[-len(reference["last_rows"]):] == reference["last_rows"]

@@ -7,6 +7,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from exodesign.actuators import get_size
 from exodesign.geometry import Design
 from exodesign.kinematics import design_tendon_lengths
 from exodesign.optimize import pareto as P
@@ -65,8 +66,11 @@ def test_curves_limits_fit_and_margins(views, run):
             band = c[q]
             assert band["mean"].shape == (len(v["phase"][g]), 6)
             assert (band["low"] <= band["mean"] + 1e-12).all() and (band["mean"] <= band["high"] + 1e-12).all()
-    np.testing.assert_allclose(rec["limits"]["max_contraction"], 0.25)
-    np.testing.assert_allclose(rec["limits"]["sizing_contraction"], 0.25 - run.study.margins.contraction_points / 100)
+    # the catalogue's limit of each muscle's size, and that less the study's margin
+    catalogue = np.array([get_size(m.size).max_contraction
+                          for m in Design.from_yaml(run.folder / "designs" / "recommended.yaml").muscles])
+    np.testing.assert_allclose(rec["limits"]["max_contraction"], catalogue)
+    np.testing.assert_allclose(rec["limits"]["sizing_contraction"], catalogue - run.study.margins.contraction_points / 100)
     # the fit of the recommended design over its size's wearers is the report's verdict
     verdict = run.meta["verdict"]["search"]
     assert rec["fit_counts"]["searched"] == [verdict["fits"], verdict["of"]]
