@@ -136,11 +136,18 @@ def force_coefficients(pressure, diameter, braid_angle):
     return np.pi * D * D * p / 4.0, a, b
 
 
+#: numba's fast-math flags of every compiled kernel: only those that leave every finite result
+#: bit for bit as IEEE arithmetic gives it (no reassociation, no fused multiply-add, no reciprocal
+#: or function approximations), so a kernel gives the same numbers on every x86-64 or ARM CPU,
+#: whatever its vector width, and equals its numpy counterpart exactly.
+KERNEL_FASTMATH = frozenset({"nnan", "nsz"})
+
+
 def _compiled_scalar(func):
     """numba-compile ``func`` (nopython, inlined into the kernel that calls it), if numba is there."""
     if numba is None:  # pragma: no cover
         return func
-    return numba.njit(fastmath=True, cache=True, nogil=True, inline="always")(func)
+    return numba.njit(fastmath=set(KERNEL_FASTMATH), cache=True, nogil=True, inline="always")(func)
 
 
 @_compiled_scalar

@@ -26,12 +26,15 @@ Shapes: B designs, S subjects, T samples per cycle, 6 muscles, 3 joints.
 """
 from __future__ import annotations
 
+import hashlib
+from contextlib import contextmanager
+from contextvars import ContextVar
 from dataclasses import dataclass, replace
 from types import ModuleType
 
 import numpy as np
 
-from .actuators import force_coefficients, tondu_lopez_force
+from .actuators import KERNEL_FASTMATH, force_coefficients, tondu_lopez_force
 from .anthropometry import HEIGHT_RATIOS
 from .errors import InputError
 from .geometry import MUSCLE_JOINT, Design, Muscle, muscle_segments
@@ -489,19 +492,20 @@ def _peaks_numpy(a, b, c, cos, sin, rate):
     j = MUSCLE_JOINT
     cq, sq, rq = cos[:, j, :][None], sin[:, j, :][None], rate[:, j, :][None]   # [1, S, 6, T]
     u = a[..., None] + b[..., None] * cq + c[..., None] * sq
-    dl = c[..., None] * cq - b[..., None] * sq
-    w = dl * rq
-    r = -0.5 * ACTION_SIGN[:, None] * dl / np.sqrt(u)
-    return u.max(-1), u.min(-1), (w * w / u).max(-1), r.min(-1)
+    dl = c[..., None] * cq - b[..., None] * sq                  # 2·sqrt(u)·dL/dθ
+    q = dl * dl / u                                             # 4·(dL/dθ)²
+    signed = np.where(-ACTION_SIGN[:, None] * dl >= 0.0, q, -q).min(-1)   # signed 4·r² in the action sense
+    r = np.where(signed >= 0.0, 0.5 * np.sqrt(np.abs(signed)), -0.5 * np.sqrt(np.abs(signed)))
+    return u.max(-1), u.min(-1), (q * rq * rq).max(-1), r
 
 
 if numba is not None:
-    @numba.njit(fastmath=True, cache=True, nogil=True, inline="always")
+    @numba.njit(fastmath=set(KERNEL_FASTMATH), cache=True, nogil=True, inline="always")
     def _muscle_coefficients(ps, pf, ds, df, bi, m, h, ct, st, j):  # pragma: no cover - compiled
         """(a, b, c, const) of muscle m of design bi at height ratio h (see module docs)."""
         NP = ps.shape[2]
         ND = ds.shape[2]
-        const = 0.0
+        const = 0.0                 # the proximal chain's pieces, then the distal chain's (as numpy sums)
         x0 = h * ps[bi, m, 0, 0] + pf[bi, m, 0, 0]
         z0 = h * ps[bi, m, 0, 1] + pf[bi, m, 0, 1]
         for k in range(1, NP):
@@ -516,12 +520,14 @@ if numba is not None:
         qz = h * ds[bi, m, 0, 1] + df[bi, m, 0, 1]
         x0 = qx
         z0 = qz
+        distal = 0.0
         for k in range(1, ND):
             x1 = h * ds[bi, m, k, 0] + df[bi, m, k, 0]
             z1 = h * ds[bi, m, k, 1] + df[bi, m, k, 1]
-            const += np.sqrt((x1 - x0) ** 2 + (z1 - z0) ** 2)
+            distal += np.sqrt((x1 - x0) ** 2 + (z1 - z0) ** 2)
             x0 = x1
             z0 = z1
+        const += distal
         aa = px * px + pz * pz + qx * qx + qz * qz
         bp = -2.0 * (px * qx + pz * qz)
         cp = -2.0 * (pz * qx - px * qz)
@@ -531,10 +537,11 @@ if numba is not None:
             return aa, bp, -cp, const
         return aa, bp, cp, const
 
-    @numba.njit(parallel=True, fastmath=True, cache=True, nogil=True)
-    def _peaks_kernel(ps, pf, ds, df, tilt, href, heights, cos, sin, rate, joint, sign,
+    @numba.njit(parallel=True, fastmath=set(KERNEL_FASTMATH), cache=True, nogil=True)
+    def _peaks_kernel(ps, pf, ds, df, cos_tilt, sin_tilt, href, heights, cos, sin, rate, joint, sign,
                       lmax, lmin, lstand, vmax, rmin):  # pragma: no cover - compiled
-        """Fused coefficients + cycle reduction per (design, subject, muscle); see module docs."""
+        """Fused coefficients + cycle reduction per (design, subject, muscle); see module docs.
+        The same operations in the same order as ``path_coefficients`` + ``_peaks_numpy``."""
         B, M = ps.shape[0], ps.shape[1]
         S = heights.shape[0]
         T = cos.shape[2]
@@ -542,8 +549,8 @@ if numba is not None:
             bi = bs // S
             s = bs - bi * S
             h = heights[s] / href[bi]
-            ct = np.cos(tilt[bi])
-            st = np.sin(tilt[bi])
+            ct = cos_tilt[bi]
+            st = sin_tilt[bi]
             for m in range(M):
                 j = joint[m]
                 aa, bb, cc, const = _muscle_coefficients(ps, pf, ds, df, bi, m, h, ct, st, j)
@@ -571,7 +578,7 @@ if numba is not None:
 
     # tondu_lopez_force is inlined from actuators.py: numba's on-disk cache keys on this file only,
     # so a change there needs this file touched (or __pycache__/*.nbi cleared) to recompile.
-    @numba.njit(parallel=True, fastmath=True, cache=True, nogil=True)
+    @numba.njit(parallel=True, fastmath=set(KERNEL_FASTMATH), cache=True, nogil=True)
     def _capacity_kernel(ps, pf, ds, df, tilt, href, heights, cos, sin, window, m, sign,
                          rest, tendon, area_p, fa, fb, fk, clip, out):  # pragma: no cover - compiled
         """min over the window of (sign·r)₊·F(κ) per (design, subject) for muscle m (r unclipped
@@ -603,6 +610,73 @@ if numba is not None:
             out[bi, s] = worst
 
 
+def _kernel_peaks(batch: DesignBatch, prep: PreparedGait) -> tuple[np.ndarray, ...]:
+    """The peak kernel's (L max, L min, L standing, |v| max, r min) [B, S, 6] of a batch's geometry."""
+    shape = (batch.n_designs, prep.n_subjects, 6)
+    out = tuple(np.empty(shape) for _ in range(5))
+    _peaks_kernel(batch.prox_scaled, batch.prox_fixed, batch.dist_scaled, batch.dist_fixed,
+                  np.cos(batch.pelvic_tilt), np.sin(batch.pelvic_tilt), batch.reference_height, prep.heights,
+                  prep.cos, prep.sin, prep.rate, MUSCLE_JOINT, ACTION_SIGN, *out)
+    return out
+
+
+_SHARED_PEAKS: ContextVar[dict | None] = ContextVar("exodesign_shared_peaks", default=None)
+
+
+@contextmanager
+def shared_peaks():
+    """Inside this block :func:`peaks` evaluates each batch geometry on each wearer once: asked
+    again for the same geometry on wearers it has seen (the size chart's overlapping height
+    intervals, which share their wearers and designs), it takes their results from memory and
+    runs the kernel only on the new wearers. The results are the same arrays bit for bit (each
+    design-wearer pair is computed on its own); the memory is dropped when the block ends."""
+    token = _SHARED_PEAKS.set({})
+    try:
+        yield
+    finally:
+        _SHARED_PEAKS.reset(token)
+
+
+def _geometry_key(batch: DesignBatch) -> bytes:
+    """A digest of everything of a batch the peak kernel reads (its geometry)."""
+    h = hashlib.blake2b(digest_size=20)
+    for a in (batch.prox_scaled, batch.prox_fixed, batch.dist_scaled, batch.dist_fixed, batch.pelvic_tilt,
+              batch.reference_height):
+        a = np.ascontiguousarray(a, dtype=np.float64)
+        h.update(str(a.shape).encode())
+        h.update(a.tobytes())
+    return h.digest()
+
+
+def _remembered_peaks(memo: dict, batch: DesignBatch, prep: PreparedGait) -> tuple[np.ndarray, ...]:
+    """:func:`_kernel_peaks` through ``memo`` {geometry: ({wearer: column}, 5 arrays [B, n, 6])};
+    a wearer is known by the exact bytes of its cos, sin and rate rows and its height."""
+    S = prep.n_subjects
+    rows = np.concatenate([prep.cos.reshape(S, -1), prep.sin.reshape(S, -1), prep.rate.reshape(S, -1),
+                           np.asarray(prep.heights, np.float64).reshape(S, 1)], axis=1)
+    keys = [r.tobytes() for r in rows]
+    gkey = _geometry_key(batch)
+    index, data = memo.get(gkey, ({}, None))
+    todo: dict = {}
+    for s, k in enumerate(keys):
+        if k not in index:
+            todo.setdefault(k, s)
+    if todo:
+        at = list(todo.values())
+        out = _kernel_peaks(batch, PreparedGait(cos=prep.cos[at], sin=prep.sin[at], rate=prep.rate[at],
+                                                heights=prep.heights[at]))
+        n0 = 0 if data is None else data[0].shape[1]
+        index.update({k: n0 + i for i, k in enumerate(todo)})
+        data = out if data is None else tuple(np.concatenate([d, o], axis=1) for d, o in zip(data, out))
+        for d in data:
+            d.flags.writeable = False          # handed out as views below: never changed in place
+        memo[gkey] = (index, data)
+    cols = np.fromiter((index[k] for k in keys), dtype=np.intp, count=S)
+    if S and cols[-1] - cols[0] == S - 1 and np.all(np.diff(cols) == 1):
+        return tuple(d[:, cols[0]:cols[0] + S] for d in data)     # wearers seen in this order: a view
+    return tuple(d[:, cols] for d in data)
+
+
 def peaks(designs, gait, rates=None, heights=None, *, engine: str = "numba") -> Peaks:
     """Peaks of every muscle over the cycle for designs × subjects, without per-sample arrays.
 
@@ -623,11 +697,9 @@ def peaks(designs, gait, rates=None, heights=None, *, engine: str = "numba") -> 
     batch = as_batch(designs)
     prep = gait if isinstance(gait, PreparedGait) else prepare_gait(gait, rates, heights)
     if engine == "numba" and numba is not None:
-        shape = (batch.n_designs, prep.n_subjects, 6)
-        lmax, lmin, lstand, vmax, rmin = (np.empty(shape) for _ in range(5))
-        _peaks_kernel(batch.prox_scaled, batch.prox_fixed, batch.dist_scaled, batch.dist_fixed,
-                      batch.pelvic_tilt, batch.reference_height, prep.heights,
-                      prep.cos, prep.sin, prep.rate, MUSCLE_JOINT, ACTION_SIGN, lmax, lmin, lstand, vmax, rmin)
+        memo = _SHARED_PEAKS.get()
+        lmax, lmin, lstand, vmax, rmin = (_kernel_peaks(batch, prep) if memo is None
+                                          else _remembered_peaks(memo, batch, prep))
     elif engine in ("numpy", "numba"):
         co = path_coefficients(batch, prep.heights)
         umax, umin, w2u, rmin = _peaks_numpy(co.a, co.b, co.c, prep.cos, prep.sin, prep.rate)

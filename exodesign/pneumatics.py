@@ -24,7 +24,7 @@ import pandas as pd
 
 from dataclasses import dataclass
 
-from .actuators import get_size
+from .actuators import KERNEL_FASTMATH, get_size
 from .air import GAMMA, P_ATM, R_AIR, RHO_N, T_N, T_SUPPLY, air_per_stride, bottle_run_time_s, \
     compressor_power_w, consumption_nl_per_min, free_air_litres, muscle_volume
 from .assistance import JOINTS, asked_moments
@@ -174,7 +174,7 @@ class PneumaticSummary:
 if numba is not None:
     from .kinematics import _muscle_coefficients
 
-    _FM = {"nsz", "arcp", "contract", "afn", "reassoc"}     # fastmath without no-NaN / no-inf
+    _FM = set(KERNEL_FASTMATH) - {"nnan"}      # this kernel meets NaN and inf
 
     @numba.njit(fastmath=_FM, cache=True, nogil=True, inline="always")
     def _phi(r, b, inv_1mb):  # pragma: no cover - compiled

@@ -52,6 +52,7 @@ import pandas as pd
 from .cover import certificate, greedy_cover, servable
 from .gait.population import concat_gaitsets, rescale_gaitset, take_subjects
 from .geometry import MUSCLE_NAMES
+from .kinematics import shared_peaks
 from .sizing import BOUND_TEXT, SizingLimits, rest_length_bounds
 
 MODES = ("rescale", "binned")
@@ -429,6 +430,16 @@ def size_chart(problem_or_study, candidates_X, heights=None, *, size_index=None,
         z = np.zeros((len(X), len(grid), len(grid)), bool)
         return SizeChart(grid, [], [float(h) for h in grid], names, z, z.copy(), z.copy(), ds.tendon,
                          tuple(ds.tendon_length_m), mode, mass, skipped, 0, time.perf_counter() - t0)
+    with shared_peaks():            # the intervals share wearers: each wearer's peaks once per candidate
+        return _size_chart(problem, X, SI, names, grid, groups, skipped, mode, mass, prefer, make_designs, t0)
+
+
+def _size_chart(problem, X, SI, names, grid, groups, skipped, mode, mass, prefer, make_designs, t0) -> SizeChart:
+    """:func:`size_chart` on a height grid of complete ``groups`` (at least one, and a candidate)."""
+    import time
+
+    cnames = list(problem.constraint_names)
+    ds = problem.study.design_space
     T, evaluated, calls = feasibility_table(problem, X, SI, groups)
     F = servable(T)
 

@@ -55,3 +55,22 @@ def paper():
 def population():
     from exodesign.gait import load_population
     return load_population("default")
+
+
+#: Fixtures that build a run (tens of seconds to minutes) shared by several tests: under
+#: ``pytest -n`` (``--dist loadgroup``, see pyproject.toml) the tests sharing one are sent to one
+#: worker, so it is built once.
+SHARED_RUNS = ("default_study_run", "robust_run", "sweep", "run", "figure_run", "default_run", "browser")
+
+
+def pytest_collection_modifyitems(config, items):
+    """Tests that share a run go to one worker; the long ones (``slow``) are started first, so that
+    no long test is left to run alone at the end."""
+    for item in items:
+        for name in SHARED_RUNS:
+            if name in getattr(item, "fixturenames", ()):
+                defs = item._fixtureinfo.name2fixturedefs.get(name)
+                where = defs[-1].baseid if defs else ""
+                item.add_marker(pytest.mark.xdist_group(f"{name}@{where}"))
+                break
+    items.sort(key=lambda item: item.get_closest_marker("slow") is None)

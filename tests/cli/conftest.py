@@ -36,11 +36,18 @@ def default_run(tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def default_study_run(tmp_path_factory):
-    """One run of the default study (studies/default.yaml), shared by the optimize/export tests."""
+    """One run of the default study (studies/default.yaml), shared by the optimize/export tests.
+
+    With OpenBLAS's Haswell kernels on x86-64: the trials are the same on every CPU, but the
+    polished recommended design goes through COBYLA's BLAS calls, whose rounding depends on the
+    kernel (``docs/optimize_runner.md``, "Across machines")."""
+    import platform
+
     from .helpers import run_cli
 
     out = tmp_path_factory.mktemp("optimize") / "default"
     study = Path(__file__).parents[2] / "studies" / "default.yaml"
-    r = run_cli("optimize", study, "--out", out, "--quiet", timeout=1200)
+    blas = {"OPENBLAS_CORETYPE": "Haswell"} if platform.machine().lower() in ("x86_64", "amd64") else {}
+    r = run_cli("optimize", study, "--out", out, "--quiet", timeout=1200, env=blas)
     assert r.returncode == 0, r.stderr
     return out

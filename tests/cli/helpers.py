@@ -35,9 +35,10 @@ SUMMARY_COLUMNS = [
 ]
 
 
-def run_cli(*args, cwd=None, timeout=600) -> subprocess.CompletedProcess:
-    """``python -m exodesign.cli ARGS`` in a real subprocess (text output captured)."""
-    env = dict(os.environ, MPLBACKEND="Agg", PYTHONWARNINGS="ignore")
+def run_cli(*args, cwd=None, timeout=600, env=None) -> subprocess.CompletedProcess:
+    """``python -m exodesign.cli ARGS`` in a real subprocess (text output captured; ``env``: more
+    environment variables)."""
+    env = dict(os.environ, MPLBACKEND="Agg", PYTHONWARNINGS="ignore", **(env or {}))
     return subprocess.run([sys.executable, "-m", "exodesign.cli", *map(str, args)],
                           capture_output=True, text=True, cwd=cwd, env=env, timeout=timeout)
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from exodesign.presets import paper_design
-from exodesign.kinematics import DesignBatch, evaluate, path_coefficients, peaks, prepare_gait
+from exodesign.kinematics import DesignBatch, PreparedGait, evaluate, path_coefficients, peaks, prepare_gait
 from exodesign.reference import evaluate_reference
 
 from ..conftest import random_design
@@ -43,6 +43,46 @@ def test_peak_kernel_equals_full_arrays_and_numpy(rng):
             np.testing.assert_allclose(getattr(p, f), getattr(full, f), rtol=0, atol=1e-12, err_msg=f"{engine} {f}")
         np.testing.assert_allclose(p.max_contraction, full.max_contraction, rtol=0, atol=1e-11)
         np.testing.assert_allclose(p.max_stretch, full.max_stretch, rtol=0, atol=1e-11)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_peak_kernel_is_its_numpy_twin_bit_for_bit(seed, population):
+    """The compiled kernel does IEEE arithmetic in numpy's order (no fast-math reassociation, fused
+    multiply-add or approximations), so its results are numpy's exactly — on any CPU, whatever its
+    vector width: the optimizer's trials do not depend on the machine."""
+    rng = np.random.default_rng(100 + seed)
+    designs = [random_design(rng, vias=bool(seed % 2), tendon=("standing", "fixed")[i % 2]) for i in range(6)]
+    gaits = [population["walking"], population["running"], prepare_gait(*_synthetic(rng, S=4, T=101))]
+    for gait in gaits:
+        prep = gait if isinstance(gait, PreparedGait) else prepare_gait(gait)
+        a, b = peaks(designs, prep, engine="numba"), peaks(designs, prep, engine="numpy")
+        for f in ("path_length_max", "path_length_min", "velocity_max_abs", "tendon_length",
+                  "path_length_standing", "moment_arm_min"):
+            assert np.array_equal(getattr(a, f), getattr(b, f)), f
+
+
+def test_shared_peaks_are_the_same_arrays_and_run_each_wearer_once(rng, population, monkeypatch):
+    """Inside ``shared_peaks`` overlapping wearer sets (as the size chart's height intervals) give
+    exactly the arrays of a fresh evaluation; the kernel sees each wearer once per geometry."""
+    import exodesign.kinematics as K
+    from exodesign.gait.population import take_subjects
+
+    designs = [random_design(rng, tendon=t) for t in ("standing", "fixed", "standing")]
+    walking = population["walking"]
+    n = walking.n_subjects
+    parts = [take_subjects(walking, np.arange(a, b)) for a, b in ((0, n // 2), (n // 3, n), (0, n))]
+    fresh = [peaks(designs, p) for p in parts]
+    seen = []
+    kernel = K._kernel_peaks
+    monkeypatch.setattr(K, "_kernel_peaks", lambda batch, prep: seen.append(prep.n_subjects) or kernel(batch, prep))
+    with K.shared_peaks():
+        again = [peaks(designs, p) for p in parts]
+    for a, b in zip(fresh, again):
+        for f in ("path_length_max", "path_length_min", "velocity_max_abs", "tendon_length",
+                  "path_length_standing", "moment_arm_min"):
+            assert np.array_equal(getattr(a, f), getattr(b, f)), f
+    assert seen == [n // 2, n - n // 2]           # the third set: all remembered
+    assert K._SHARED_PEAKS.get() is None          # forgotten after the block
 
 
 def test_batch_rows_are_independent(rng):

@@ -1,6 +1,8 @@
 """Build ``default_seed1_reference.json.gz`` from a run folder of ``studies/default.yaml``.
 
-``python tests/cli/data/make_default_reference.py RUN_DIR``. The reference holds, per trial, its
+``python tests/cli/data/make_default_reference.py RUN_DIR``, RUN_DIR from
+``OPENBLAS_CORETYPE=Haswell exodesign optimize studies/default.yaml --out RUN_DIR`` (the kernels
+the test runs with). The reference holds, per trial, its
 state and a SHA-256 digest of its float64 params (sorted names), values and constraints (the
 run's constraint order), the whole rows of the first and last generation, the Pareto sets and
 the recommended design; ``tests/cli/test_default_reference.py`` compares a fresh run with it.
