@@ -139,7 +139,8 @@ def force_coefficients(pressure, diameter, braid_angle):
 #: numba's fast-math flags of every compiled kernel: only those that leave every finite result
 #: bit for bit as IEEE arithmetic gives it (no reassociation, no fused multiply-add, no reciprocal
 #: or function approximations), so a kernel gives the same numbers on every x86-64 or ARM CPU,
-#: whatever its vector width, and equals its numpy counterpart exactly.
+#: whatever its vector width, and equals its numpy counterpart exactly. (numba's on-disk cache keys
+#: on each kernel's own file: a change here needs kinematics.py and pneumatics.py touched.)
 KERNEL_FASTMATH = frozenset({"nnan", "nsz"})
 
 

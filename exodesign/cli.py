@@ -480,7 +480,10 @@ def _remove_unused_run_dir(run_dir: Path, created: Path | None) -> None:
 @click.option("--deterministic", is_flag=True,
               help="Set optimizer.deterministic: the same seed gives the same trials for any --workers.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
-def optimize(study_file, out, resume, overwrite, seed, trials, storage_url, workers, deterministic, quiet):
+@click.option("--no-figures", is_flag=True,
+              help="Skip figures/ and report.html (`exodesign report RUN_DIR` writes them later).")
+def optimize(study_file, out, resume, overwrite, seed, trials, storage_url, workers, deterministic, quiet,
+             no_figures):
     """Search attachment points (with rest and tendon lengths sized by the LP) for a study.
 
     Writes the storage, all trials, Pareto sets for walking, running and both, hypervolume,
@@ -508,7 +511,8 @@ def optimize(study_file, out, resume, overwrite, seed, trials, storage_url, work
                        + (["--trials", str(trials)] if trials is not None else [])
                        + (["--storage", stored_url(storage_url)] if storage_url else [])
                        + (["--workers", str(workers)] if workers is not None else [])
-                       + (["--deterministic"] if deterministic else []))
+                       + (["--deterministic"] if deterministic else [])
+                       + (["--no-figures"] if no_figures else []))
         check_run_folder(run_dir, study.name, resume=resume, overwrite=overwrite,
                          field="--out" if out is not None or not study.output else "output")
         if overwrite and run_dir.exists():
@@ -539,7 +543,7 @@ def optimize(study_file, out, resume, overwrite, seed, trials, storage_url, work
                   f"kept — fix it, then `{resume_cmd}`")
         try:
             report_run(run_dir, study, problem, result.study, study_path=study_file, seed=seed_used,
-                       storage_url=result.storage_url, command=cmd, status="completed")
+                       storage_url=result.storage_url, command=cmd, status="completed", make_figures=not no_figures)
         except KeyboardInterrupt:
             click.echo(f"interrupted while writing the results: every trial is stored in {run_dir}; write them "
                        f"with `exodesign report {shlex.quote(str(run_dir))}`", err=True)

@@ -479,12 +479,27 @@ class PreparedGait:
 
 
 def prepare_gait(gait, rates=None, heights=None) -> PreparedGait:
-    """Precompute cos θ, sin θ and dθ/dt, laid out [S, 3, T] for the peak kernel."""
+    """Precompute cos θ, sin θ and dθ/dt, laid out [S, 3, T] for the peak kernel (inside
+    :func:`shared_peaks`, a GaitSet's is computed once)."""
+    memo = _SHARED_PEAKS.get() if rates is None and heights is None and not isinstance(gait, np.ndarray) else None
+    if memo is not None:
+        hit = memo["prepared"].get(id(gait))
+        if hit is not None and hit[0] is gait:
+            return hit[1]
     angles, rates, heights = gait_arrays(gait, rates, heights)
     q = np.ascontiguousarray(np.moveaxis(angles, -1, 1))
-    return PreparedGait(cos=np.cos(q), sin=np.sin(q),
-                        rate=np.ascontiguousarray(np.moveaxis(rates, -1, 1)),
+    prep = PreparedGait(cos=np.cos(q), sin=np.sin(q), rate=np.ascontiguousarray(np.moveaxis(rates, -1, 1)),
                         heights=np.ascontiguousarray(heights))
+    if memo is not None:
+        memo["prepared"][id(gait)] = (gait, prep)        # the GaitSet held: its id is not reused
+    return prep
+
+
+def concat_prepared(parts) -> PreparedGait:
+    """The PreparedGait of the wearers of ``parts`` in order (equal to preparing their
+    concatenated GaitSet: every array is element-wise)."""
+    parts = list(parts)
+    return PreparedGait(*(np.concatenate([getattr(p, f) for p in parts]) for f in ("cos", "sin", "rate", "heights")))
 
 
 def _peaks_numpy(a, b, c, cos, sin, rate):
@@ -629,8 +644,9 @@ def shared_peaks():
     again for the same geometry on wearers it has seen (the size chart's overlapping height
     intervals, which share their wearers and designs), it takes their results from memory and
     runs the kernel only on the new wearers. The results are the same arrays bit for bit (each
-    design-wearer pair is computed on its own); the memory is dropped when the block ends."""
-    token = _SHARED_PEAKS.set({})
+    design-wearer pair is computed on its own). A GaitSet's :func:`prepare_gait` is computed once too.
+    The memory is dropped when the block ends."""
+    token = _SHARED_PEAKS.set({"peaks": {}, "prepared": {}})
     try:
         yield
     finally:
@@ -649,14 +665,14 @@ def _geometry_key(batch: DesignBatch) -> bytes:
 
 
 def _remembered_peaks(memo: dict, batch: DesignBatch, prep: PreparedGait) -> tuple[np.ndarray, ...]:
-    """:func:`_kernel_peaks` through ``memo`` {geometry: ({wearer: column}, 5 arrays [B, n, 6])};
+    """:func:`_kernel_peaks` through ``memo["peaks"]`` {geometry: ({wearer: column}, 5 arrays [B, n, 6])};
     a wearer is known by the exact bytes of its cos, sin and rate rows and its height."""
     S = prep.n_subjects
     rows = np.concatenate([prep.cos.reshape(S, -1), prep.sin.reshape(S, -1), prep.rate.reshape(S, -1),
                            np.asarray(prep.heights, np.float64).reshape(S, 1)], axis=1)
     keys = [r.tobytes() for r in rows]
     gkey = _geometry_key(batch)
-    index, data = memo.get(gkey, ({}, None))
+    index, data = memo["peaks"].get(gkey, ({}, None))
     todo: dict = {}
     for s, k in enumerate(keys):
         if k not in index:
@@ -670,7 +686,7 @@ def _remembered_peaks(memo: dict, batch: DesignBatch, prep: PreparedGait) -> tup
         data = out if data is None else tuple(np.concatenate([d, o], axis=1) for d, o in zip(data, out))
         for d in data:
             d.flags.writeable = False          # handed out as views below: never changed in place
-        memo[gkey] = (index, data)
+        memo["peaks"][gkey] = (index, data)
     cols = np.fromiter((index[k] for k in keys), dtype=np.intp, count=S)
     if S and cols[-1] - cols[0] == S - 1 and np.all(np.diff(cols) == 1):
         return tuple(d[:, cols[0]:cols[0] + S] for d in data)     # wearers seen in this order: a view

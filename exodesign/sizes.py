@@ -52,7 +52,7 @@ import pandas as pd
 from .cover import certificate, greedy_cover, servable
 from .gait.population import concat_gaitsets, rescale_gaitset, take_subjects
 from .geometry import MUSCLE_NAMES
-from .kinematics import shared_peaks
+from .kinematics import concat_prepared, prepare_gait, shared_peaks
 from .sizing import BOUND_TEXT, SizingLimits, rest_length_bounds
 
 MODES = ("rescale", "binned")
@@ -123,14 +123,15 @@ def problem_on(problem, groups):
     """The study's problem on the union of the subjects of ``groups`` (every gait present)."""
     from .optimize.problem import Problem
 
-    gaits = {}
+    gaits, prepared = {}, {}
     for g in problem.gaits:
         sets = [grp[g] for grp in groups if grp.get(g) is not None]
         if not sets:
             raise ValueError(f"no {g} subject in these heights")
         gaits[g] = concat_gaitsets(sets)
+        prepared[g] = concat_prepared(prepare_gait(gs) for gs in sets)     # each group's once (shared_peaks)
     return Problem(problem.study, problem.space, gaits, fit_draws=problem.fit_draws,
-                   assist_tables=problem.assist_tables)
+                   assist_tables=problem.assist_tables, prepared=prepared)
 
 
 def with_tendon_rule(problem, tendon: str | None = None, tendon_range_m=None):

@@ -23,7 +23,11 @@ artefacts (``docs/data.md``; ``load_fukuchi_running(artefacts="keep")`` gives th
 from __future__ import annotations
 
 import functools
-from dataclasses import dataclass, replace
+import hashlib
+import os
+import pickle
+import sys
+from dataclasses import dataclass, fields, is_dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -491,8 +495,79 @@ def with_duration(gaitset, duration_s: float):
 POPULATIONS = ("default", "all", "wbds", "lencioni", "fukuchi")
 
 
+#: Processed shipped populations are kept between runs in ``$EXODESIGN_CACHE_DIR`` (default
+#: ``$XDG_CACHE_HOME/exodesign``, else ``~/.cache/exodesign``; ``EXODESIGN_CACHE_DIR=`` empty: no
+#: cache). A file is named by a SHA-256 of the shipped data files, the code that reads them and the
+#: numpy/pandas versions, so any change makes a new one; deleting the folder is always safe.
+CACHE_ENV = "EXODESIGN_CACHE_DIR"
+
+
+def population_cache_dir() -> Path | None:
+    """The folder of the population cache, or None when ``EXODESIGN_CACHE_DIR`` is set empty."""
+    given = os.environ.get(CACHE_ENV)
+    if given is not None:
+        return Path(given) if given else None
+    base = os.environ.get("XDG_CACHE_HOME")
+    if not base:
+        try:
+            base = str(Path.home() / ".cache")
+        except (RuntimeError, KeyError):     # no home folder: no cache
+            return None
+    return Path(base) / "exodesign"
+
+
+def _population_key(name: str, n_samples: int) -> str:
+    """SHA-256 of what a shipped population is made of: its data files and the gait code."""
+    pkg = Path(__file__).resolve().parents[1]
+    h = hashlib.sha256(f"{name}|{n_samples}|numpy {np.__version__}|pandas {pd.__version__}|"
+                       f"python {sys.version_info[:2]}".encode())
+    files = sorted([*(pkg / "gait").glob("*.py"), *(p for p in (pkg / "data").rglob("*") if p.is_file())])
+    for f in files:
+        h.update(str(f.relative_to(pkg)).encode() + b"\0" + f.read_bytes() + b"\0")
+    return h.hexdigest()
+
+
+def _frozen(obj):
+    """``obj`` with every array inside its (nested) dataclasses read-only, as the loaders give them."""
+    if isinstance(obj, np.ndarray):
+        obj.flags.writeable = False
+    elif is_dataclass(obj) and not isinstance(obj, type):
+        for f in fields(obj):
+            _frozen(getattr(obj, f.name))
+    return obj
+
+
 @functools.lru_cache(maxsize=16)
 def _population(name: str, n_samples: int) -> Population:
+    """The shipped population ``name``: from the cache folder when it holds this exact build, else
+    read from the data files (and stored there; a cache that cannot be read or written is skipped)."""
+    folder = population_cache_dir()
+    path = None if folder is None else folder / f"population-{name}-{n_samples}-{_population_key(name, n_samples)[:32]}.pickle"
+    if path is not None and path.is_file():
+        try:
+            with open(path, "rb") as fh:
+                pop = pickle.load(fh)
+            if isinstance(pop, Population) and pop.name == name:
+                for g in pop.gaits:
+                    _frozen(pop.gait(g))
+                return pop
+        except Exception:          # a damaged or foreign file: read the data files instead
+            pass
+    pop = _read_population(name, n_samples)
+    if path is not None:
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_name(f"{path.name}.tmp-{os.getpid()}")
+            with open(tmp, "wb") as fh:
+                pickle.dump(pop, fh, protocol=pickle.HIGHEST_PROTOCOL)
+            os.replace(tmp, path)
+        except OSError:
+            pass
+    return pop
+
+
+def _read_population(name: str, n_samples: int) -> Population:
+    """The shipped population ``name`` read and processed from the data files."""
     sets = []
     if name in ("default", "all", "wbds"):
         sets.append(GaitSet.from_dataset(load_wbds_walking(n_samples)))

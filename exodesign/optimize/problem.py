@@ -141,10 +141,12 @@ class Problem:
     """
 
     def __init__(self, study: Study, space, gaits: dict, holdout: dict | None = None, fit_draws=True,
-                 assist_tables: dict | None = None):
+                 assist_tables: dict | None = None, prepared: dict | None = None):
         self.study = study
         self.space = space
-        self.gaits = {g: GaitData(g, gs, prepare_gait(gs), np.asarray(gs.mass_kg, float), np.asarray(gs.phase))
+        prepared = prepared or {}          # gait → PreparedGait of ``gaits[gait]``, when the caller has it
+        self.gaits = {g: GaitData(g, gs, prepared[g] if g in prepared else prepare_gait(gs),
+                                  np.asarray(gs.mass_kg, float), np.asarray(gs.phase))
                       for g, gs in gaits.items()}
         self.holdout = {g: gs for g, gs in (holdout or {}).items() if gs is not None and gs.n_subjects}
         self.objective_names = tuple(study.objectives)

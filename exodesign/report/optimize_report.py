@@ -618,7 +618,8 @@ def _report_md(study, problem, table, sets, least, ev, row_of, rec, hv, check, m
               "coordinates, hypervolume per generation and every Pareto design's stick figure, curves, fit and "
               "export command; click a design to select it.\n\n")
     s += "## Files\n\n" + "".join(f"- `{f}`\n" for f in meta["files"] if not f.startswith(("designs/", "figures/")))
-    s += "- `designs/` (one YAML per design of each Pareto set), `figures/` (PNG + PDF)\n"
+    s += "- `designs/` (one YAML per design of each Pareto set)" + (
+        ", `figures/` (PNG + PDF)\n" if any(f.startswith("figures/") for f in meta["files"]) else "\n")
     s += "\nColumns and units: `docs/optimize_report.md`.\n"
     return s
 

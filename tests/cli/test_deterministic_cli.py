@@ -20,11 +20,11 @@ def trials_of(run: Path):
 
 def test_resume_keeps_the_deterministic_mode_and_the_sequence(tmp_path):
     straight, parts = tmp_path / "straight", tmp_path / "parts"
-    r = run_cli("optimize", STUDY, "--out", straight, "--trials", "60", "--deterministic", "--quiet")
+    r = run_cli("optimize", STUDY, "--out", straight, "--trials", "60", "--deterministic", "--quiet", "--no-figures")
     assert r.returncode in (0, 3), r.stderr
-    r = run_cli("optimize", STUDY, "--out", parts, "--trials", "30", "--deterministic", "--quiet")
+    r = run_cli("optimize", STUDY, "--out", parts, "--trials", "30", "--deterministic", "--quiet", "--no-figures")
     assert r.returncode in (0, 3), r.stderr
-    r = run_cli("optimize", STUDY, "--out", parts, "--trials", "60", "--resume", "--quiet")      # no flag
+    r = run_cli("optimize", STUDY, "--out", parts, "--trials", "60", "--resume", "--quiet", "--no-figures")   # no flag
     assert r.returncode in (0, 3), r.stderr
     info = json.loads((parts / "run.json").read_text())
     assert info["deterministic"] is True and [s["status"] for s in info["sessions"]] == ["completed", "completed"]

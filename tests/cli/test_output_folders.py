@@ -1,6 +1,7 @@
 """A run never deletes or replaces a file it did not write: output folders are new, empty, or its own."""
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
@@ -178,3 +179,18 @@ def test_resume_of_a_run_stopped_before_it_stored_anything_starts_it(tmp_path):
     assert r.returncode in (0, 3), r.stderr
     assert "stopped before it stored anything; starting it" in r.stderr
     assert (run / "run.json").is_file() and not started_but_empty(run, study.name)
+
+
+def test_no_figures_skips_figures_and_the_page_and_report_writes_them_later(tmp_path):
+    run = tmp_path / "run"
+    r = run_cli("optimize", STUDY, "--out", run, "--trials", "20", "--quiet", "--no-figures")
+    assert r.returncode in (0, 3), r.stderr
+    meta = json.loads((run / "metadata.json").read_text())
+    assert not (run / "figures").exists() and not (run / "report.html").exists()
+    assert not [f for f in meta["files"] if f.startswith("figures/") or f == "report.html"]
+    assert meta["command"].endswith("--no-figures")
+    report = (run / "report.md").read_text()
+    assert "figures/" not in report and "report.html" not in report
+    r = run_cli("report", run)
+    assert r.returncode in (0, 3), r.stderr
+    assert (run / "report.html").is_file() and list((run / "figures").glob("*.png"))

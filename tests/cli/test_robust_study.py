@@ -35,7 +35,7 @@ def test_same_seed_gives_the_same_robust_pareto_set(tmp_path):
     runs = []
     for k in (1, 2):
         out = tmp_path / f"run{k}"
-        r = run_cli("optimize", study, "--out", out, "--quiet")
+        r = run_cli("optimize", study, "--out", out, "--quiet", "--no-figures")
         assert r.returncode in (0, 3), r.stderr
         runs.append(out)
     def timeless(df):          # wall-clock columns differ between runs, nothing else may
@@ -57,7 +57,7 @@ def test_margins_that_leave_no_design_exit_3_and_say_which(tmp_path):
                    margins={"contraction_points": 22.0, "stretch_points": 3.5},
                    optimizer={"population_size": 10, "trials": 30, "seed": 1, "polish": "none"})
     out = tmp_path / "run"
-    r = run_cli("optimize", study, "--out", out, "--quiet")
+    r = run_cli("optimize", study, "--out", out, "--quiet", "--no-figures")
     assert r.returncode == 3, (r.returncode, r.stderr)
     text = (out / "report.md").read_text()
     assert "No feasible design" in text

@@ -151,7 +151,7 @@ def test_sigkill_four_workers_ten_times_deterministic(tmp_path):
     budget = 1600
     study = small_study(tmp_path, "kill4", deterministic=True, trials=budget)
     trials = kill_loop(study, tmp_path / "run", "kill4", ["--workers", 4], seed, max_delay_s=2.5, budget=budget)
-    code, out, err = finish(cli("optimize", study, "--out", tmp_path / "ref", "--quiet"))
+    code, out, err = finish(cli("optimize", study, "--out", tmp_path / "ref", "--quiet", "--no-figures"))
     assert code == 0, err[-3000:]
     ref = stored_trials(tmp_path / "ref", None, name="kill4")
 

@@ -233,3 +233,48 @@ def test_population_select_names_a_typo(kw, error, says):
 
     with pytest.raises(error, match=says):
         load_population("default").select(**kw)
+
+
+def _same_population(a, b):
+    assert a.gaits == b.gaits and a.name == b.name
+    for g in a.gaits:
+        x, y = a.gait(g), b.gait(g)
+        pd.testing.assert_frame_equal(x.subjects, y.subjects)
+        for f in ("angles", "angles_sd", "rates", "duration_s", "n_cycles", "moments_per_kg", "phase", "height_m",
+                  "mass_kg"):
+            u, v = getattr(x, f), getattr(y, f)
+            assert np.array_equal(np.asarray(u), np.asarray(v), equal_nan=np.asarray(u).dtype.kind == "f"), (g, f)
+            if isinstance(u, np.ndarray):
+                assert not u.flags.writeable, (g, f)
+
+
+def test_the_population_cache_gives_the_processed_data_exactly(tmp_path, monkeypatch):
+    """A second process reads the processed population from the cache folder: the same arrays and
+    tables as reading the data files, read-only; a damaged cache file is read past and replaced."""
+    from exodesign.gait import population as P
+
+    monkeypatch.setenv(P.CACHE_ENV, "")                  # no cache: straight from the data files
+    P._population.cache_clear()
+    fresh = P._population("lencioni", 101)
+    monkeypatch.setenv(P.CACHE_ENV, str(tmp_path))
+    P._population.cache_clear()
+    written = P._population("lencioni", 101)             # read from the files, stored
+    (cached_file,) = tmp_path.glob("population-lencioni-101-*.pickle")
+    P._population.cache_clear()
+    cached = P._population("lencioni", 101)              # from the cache
+    _same_population(fresh, written)
+    _same_population(fresh, cached)
+    cached_file.write_bytes(b"not a pickle")
+    P._population.cache_clear()
+    _same_population(fresh, P._population("lencioni", 101))
+    assert cached_file.read_bytes() != b"not a pickle"
+    P._population.cache_clear()
+
+
+def test_the_cache_key_changes_with_the_data(tmp_path, monkeypatch):
+    from exodesign.gait import population as P
+
+    key = P._population_key("lencioni", 101)
+    assert key == P._population_key("lencioni", 101) and key != P._population_key("lencioni", 51)
+    monkeypatch.setattr(P.np, "__version__", "0.0-other")
+    assert P._population_key("lencioni", 101) != key

@@ -85,6 +85,18 @@ def test_shared_peaks_are_the_same_arrays_and_run_each_wearer_once(rng, populati
     assert K._SHARED_PEAKS.get() is None          # forgotten after the block
 
 
+def test_prepared_parts_concatenate_to_the_prepared_whole(population):
+    """What the size chart does with its height groups: preparing each group and concatenating
+    gives the arrays of preparing the concatenated wearers, bit for bit."""
+    from exodesign.gait.population import concat_gaitsets, rescale_gaitset
+    from exodesign.kinematics import concat_prepared
+
+    parts = [rescale_gaitset(population["running"], h, "keep") for h in (1.55, 1.70, 1.85)]
+    whole, joined = prepare_gait(concat_gaitsets(parts)), concat_prepared(prepare_gait(p) for p in parts)
+    for f in ("cos", "sin", "rate", "heights"):
+        assert np.array_equal(getattr(whole, f), getattr(joined, f)), f
+
+
 def test_batch_rows_are_independent(rng):
     """A design's result does not depend on which other designs share its batch."""
     designs = [random_design(rng) for _ in range(5)]
