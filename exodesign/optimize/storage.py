@@ -166,10 +166,32 @@ class BatchedJournalFileBackend(BaseJournalBackend):
         try:
             self._catch_up()
             self._append_locked(b"".join(lines), len(lines))
-        finally:
+        except BaseException:
             if not locked:
-                self._lock.release()
+                self._release_lock(failing=True)
+            raise
+        if not locked:
+            self._release_lock()
         self.n_appends += 1
+
+    def _release_lock(self, failing: bool = False) -> None:
+        """Release the journal lock. optuna's lock turns the OSError of a lock it cannot remove
+        (the run folder turned read-only, say) into a RuntimeError: here it is an OSError naming
+        the lock file again, so the run ends with its one-line "cannot write" error; while another
+        error ends the locked block (``failing``), that error is the one raised."""
+        try:
+            self._lock.release()
+        except RuntimeError:
+            if failing:
+                return
+            folder = os.path.dirname(os.path.abspath(self._file_path)) or "."
+            try:
+                read_only = bool(os.statvfs(folder).f_flag & os.ST_RDONLY)
+            except OSError:
+                read_only = False
+            code = errno.EROFS if read_only else (errno.EACCES if not os.access(folder, os.W_OK) else errno.EIO)
+            raise OSError(code, f"{os.strerror(code)} (the journal lock could not be removed)",
+                          self._file_path + ".lock") from None
 
     def _append_locked(self, data: bytes, n_lines: int) -> None:
         """Append whole lines (the caller holds the journal lock): one ``write`` and one ``fsync``.
@@ -272,8 +294,10 @@ class BatchedJournalFileBackend(BaseJournalBackend):
         try:
             self._catch_up()
             yield
-        finally:
-            self._lock.release()
+        except BaseException:
+            self._release_lock(failing=True)
+            raise
+        self._release_lock()
 
     def append_locked(self, data: bytes, n_lines: int) -> None:
         """Append whole lines of ours (the caller holds the journal lock, see :meth:`locked`)."""
@@ -298,8 +322,10 @@ class BatchedJournalFileBackend(BaseJournalBackend):
         try:
             with self._collect(locked=True):
                 yield
-        finally:
-            self._lock.release()
+        except BaseException:
+            self._release_lock(failing=True)
+            raise
+        self._release_lock()
 
 
 class JournalCorruptError(StorageError):

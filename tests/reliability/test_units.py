@@ -102,3 +102,30 @@ def test_a_failed_batch_makes_the_backend_unusable(tmp_path):
     assert (tmp_path / "j").read_bytes() == b""
     with pytest.raises(StorageError, match="abandoned"):
         list(b.read_logs(0))
+
+
+class _LockThatCannotBeRemoved:
+    """optuna's symlink lock when its folder turned read-only: release raises RuntimeError."""
+
+    def acquire(self):
+        return True
+
+    def release(self):
+        raise RuntimeError("Error: did not possess lock")
+
+
+def test_a_lock_that_cannot_be_removed_is_an_oserror_naming_it(tmp_path):
+    import errno
+
+    b = BatchedJournalFileBackend(tmp_path / "j", lock_obj=_LockThatCannotBeRemoved())
+    with pytest.raises(OSError) as e:
+        with b.locked():
+            pass
+    assert e.value.filename == str(tmp_path / "j") + ".lock" and e.value.errno in (errno.EIO, errno.EACCES, errno.EROFS)
+    with pytest.raises(OSError, match="the journal lock could not be removed"):
+        with b.locked_batch():
+            pass
+    # an error inside the block is the one raised, not the lock's
+    with pytest.raises(ZeroDivisionError):
+        with b.locked():
+            1 / 0
