@@ -425,7 +425,6 @@ def size_chart(problem_or_study, candidates_X, heights=None, *, size_index=None,
     keep = [k for k, grp in enumerate(groups) if group_complete(grp)]
     skipped = [float(grid[k]) for k in range(len(grid)) if k not in keep]
     grid, groups = grid[keep], [groups[k] for k in keep]
-    cnames = list(problem.constraint_names)
     ds = problem.study.design_space
     if not len(grid) or not len(X):
         z = np.zeros((len(X), len(grid), len(grid)), bool)
