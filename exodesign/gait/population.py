@@ -34,6 +34,7 @@ import numpy as np
 import pandas as pd
 
 from ..errors import GaitDataError
+from ..files import atomic_write
 from .csv_io import read_angle_csv
 from .cycles import (Cycles, alexander_stride_duration, cut_cycles, heel_strikes,
                      is_closed, leg_length_from_height, mean_and_sd, normalise_cycles,
@@ -557,10 +558,10 @@ def _population(name: str, n_samples: int) -> Population:
     if path is not None:
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_name(f"{path.name}.tmp-{os.getpid()}")
-            with open(tmp, "wb") as fh:
-                pickle.dump(pop, fh, protocol=pickle.HIGHEST_PROTOCOL)
-            os.replace(tmp, path)
+            atomic_write(path, lambda tmp: Path(tmp).write_bytes(pickle.dumps(pop, protocol=pickle.HIGHEST_PROTOCOL)))
+            for old in path.parent.glob(f"population-{name}-{n_samples}-*.pickle"):
+                if old != path:                      # an earlier build's: never read again
+                    old.unlink(missing_ok=True)
         except OSError:
             pass
     return pop

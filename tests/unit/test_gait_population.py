@@ -260,6 +260,8 @@ def test_the_population_cache_gives_the_processed_data_exactly(tmp_path, monkeyp
     P._population.cache_clear()
     written = P._population("lencioni", 101)             # read from the files, stored
     (cached_file,) = tmp_path.glob("population-lencioni-101-*.pickle")
+    stale = tmp_path / "population-lencioni-101-0123456789abcdef.pickle"      # an earlier build's
+    stale.write_bytes(b"old")
     P._population.cache_clear()
     cached = P._population("lencioni", 101)              # from the cache
     _same_population(fresh, written)
@@ -268,6 +270,7 @@ def test_the_population_cache_gives_the_processed_data_exactly(tmp_path, monkeyp
     P._population.cache_clear()
     _same_population(fresh, P._population("lencioni", 101))
     assert cached_file.read_bytes() != b"not a pickle"
+    assert not stale.exists()                            # replaced builds are removed when one is written
     P._population.cache_clear()
 
 
