@@ -31,9 +31,10 @@ from scipy.stats import norm, qmc
 from .anthropometry import HEIGHT_RATIOS
 from .geometry import SEGMENTS, Design, muscle_segments
 from .kinematics import DesignBatch, peaks
-from .sizing import LIMIT_TOLERANCE, within_limits
+from .sizing import LIMIT_TOLERANCE, draws_left_out
 
-__all__ = ["FitDraws", "PointMap", "point_map", "draw_fit_errors", "displace", "fit_shares", "FitShares"]
+__all__ = ["FitDraws", "PointMap", "point_map", "draw_fit_errors", "displace", "draw_path_lengths", "fit_shares",
+           "FitShares"]
 
 #: Largest |ε| of a segment-length draw, in SDs (a normal draw from a Sobol point is clipped here).
 SCALE_CLIP_SD = 3.0
@@ -188,12 +189,16 @@ class FitShares:
     share : ndarray [B, S] — share of the draws wearer s fits in
     worst_contraction, worst_stretch : ndarray [B, 6] — the largest contraction / stretch of any
         wearer in any draw (fractions of rest length)
+    excess : ndarray [B, D, S] — how far the worst muscle of wearer s is beyond a limit in draw d
+        (contraction or stretch beyond its limit, or a tendon below 0 over the rest length;
+        fractions of rest length, the tolerance taken off): ≤ 0 exactly where ``within``
     """
 
     within: np.ndarray
     share: np.ndarray
     worst_contraction: np.ndarray
     worst_stretch: np.ndarray
+    excess: np.ndarray
 
     @property
     def min_share(self) -> np.ndarray:
@@ -205,10 +210,48 @@ class FitShares:
         """[B] the share of the draws in which every wearer fits."""
         return self.within.all(axis=2).mean(axis=1)
 
+    def deficit_points(self, share: float) -> np.ndarray:
+        """[B] percentage points of rest length by which the least-served wearer misses ``share``
+        of the draws: the excess of its ⌈share·D⌉-th best draw (≤ 0 exactly where every wearer
+        fits in ``share`` of the draws). The continuous form of ``share − min_share``."""
+        D = self.excess.shape[1]
+        n_fit = D - draws_left_out(share, D)
+        q = np.partition(self.excess, n_fit - 1, axis=1)[:, n_fit - 1, :]       # [B, S]
+        return 100.0 * q.max(axis=1)
+
+
+def draw_path_lengths(batch: DesignBatch, draws: FitDraws, points: PointMap, prepared_gaits,
+                      chunk: int = 8192) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Longest, shortest and standing path length of every muscle of every wearer in every draw.
+
+    Parameters
+    ----------
+    batch : DesignBatch of B nominal geometries
+    draws : FitDraws (D) ; points : PointMap of the batch layout
+    prepared_gaits : list of PreparedGait (wearers of all gaits, S in all, in this order)
+
+    Returns
+    -------
+    (path_length_max, path_length_min, path_length_standing), each ndarray [B, D, S, 6] m
+    """
+    B, D = batch.n_designs, draws.n_draws
+    displaced = displace(batch, draws, points)
+    S = sum(g.n_subjects for g in prepared_gaits)
+    out = tuple(np.empty((B, D, S, 6)) for _ in range(3))
+    rows_per_chunk = max(1, chunk // max(1, D)) * D
+    for start in range(0, B * D, rows_per_chunk):
+        stop = min(B * D, start + rows_per_chunk)
+        b0, b1 = start // D, stop // D
+        pk = [peaks(_rows(displaced, start, stop), g) for g in prepared_gaits]
+        for arr, name in zip(out, ("path_length_max", "path_length_min", "path_length_standing")):
+            arr[b0:b1] = np.concatenate([getattr(p, name) for p in pk], axis=1).reshape(b1 - b0, D, S, 6)
+    return out
+
 
 def fit_shares(batch: DesignBatch, draws: FitDraws, points: PointMap, prepared_gaits, *, rest_length,
                max_contraction, max_stretch, tendon_mode: str, tendon_length=None,
-               standing_length_change=None, tolerance: float = LIMIT_TOLERANCE, chunk: int = 8192) -> FitShares:
+               standing_length_change=None, tolerance: float = LIMIT_TOLERANCE, chunk: int = 8192,
+               lengths=None) -> FitShares:
     """Per design, wearer and draw: does every muscle stay inside its limits?
 
     Parameters
@@ -216,50 +259,38 @@ def fit_shares(batch: DesignBatch, draws: FitDraws, points: PointMap, prepared_g
     batch : DesignBatch of B nominal geometries
     draws : FitDraws (D) ; points : PointMap of the batch layout
     prepared_gaits : list of PreparedGait (wearers of all gaits, S in all, in this order)
-    rest_length : ndarray [B, 6] m (sized on the nominal geometry)
+    rest_length : ndarray [B, 6] m
     max_contraction, max_stretch : ndarray [B, 6] fractions — the McKibben limits (no margin)
     tendon_mode : "refit" — tendons set standing on the displaced fit, l* = L0' − l0·(1 + ε0)
         (needs ``standing_length_change`` [B, 6]); "keep" — the nominal tendons ``tendon_length``
         [B, S, 6] m, whatever the fit
     tolerance : a value this close beyond a limit counts as within (rounding of optimally sized
         muscles)
+    lengths : the :func:`draw_path_lengths` of these designs, when the caller has them
 
     Returns
     -------
     FitShares
     """
-    B, D = batch.n_designs, draws.n_draws
-    l0 = np.asarray(rest_length, float)
-    kmax, smax = np.asarray(max_contraction, float), np.asarray(max_stretch, float)
-    displaced = displace(batch, draws, points)
-    S_total = sum(g.n_subjects for g in prepared_gaits)
-    within = np.empty((B, D, S_total), dtype=bool)
-    worst_k = np.full((B, 6), -np.inf)
-    worst_s = np.full((B, 6), -np.inf)
-    rows_per_chunk = max(1, chunk // max(1, D)) * D
-    for start in range(0, B * D, rows_per_chunk):
-        stop = min(B * D, start + rows_per_chunk)
-        b0, b1 = start // D, stop // D
-        sub = _rows(displaced, start, stop)
-        pk = [peaks(sub, g) for g in prepared_gaits]
-        Lmax = np.concatenate([p.path_length_max for p in pk], axis=1).reshape(b1 - b0, D, S_total, 6)
-        Lmin = np.concatenate([p.path_length_min for p in pk], axis=1).reshape(b1 - b0, D, S_total, 6)
-        rl = l0[b0:b1, None, None, :]
-        if tendon_mode == "refit":
-            L0 = np.concatenate([p.path_length_standing for p in pk], axis=1).reshape(b1 - b0, D, S_total, 6)
-            eps0 = np.asarray(standing_length_change, float)[b0:b1, None, None, :]
-            lt = L0 - rl * (1.0 + eps0)
-        elif tendon_mode == "keep":
-            lt = np.asarray(tendon_length, float)[b0:b1, None, :, :]
-        else:
-            raise ValueError(f"tendon_mode must be refit or keep, got {tendon_mode!r}")
-        kap = (rl - (Lmin - lt)) / rl
-        st = (Lmax - lt - rl) / rl
-        within[b0:b1] = within_limits(kap, st, lt, kmax[b0:b1, None, None, :], smax[b0:b1, None, None, :],
-                                      tolerance).all(axis=3)
-        worst_k[b0:b1] = kap.max(axis=(1, 2))
-        worst_s[b0:b1] = st.max(axis=(1, 2))
-    return FitShares(within=within, share=within.mean(axis=1), worst_contraction=worst_k, worst_stretch=worst_s)
+    B = batch.n_designs
+    Lmax, Lmin, L0 = lengths if lengths is not None else draw_path_lengths(batch, draws, points, prepared_gaits, chunk)
+    rl = np.asarray(rest_length, float)[:, None, None, :]
+    if tendon_mode == "refit":
+        lt = L0 - rl * (1.0 + np.asarray(standing_length_change, float)[:, None, None, :])
+    elif tendon_mode == "keep":
+        lt = np.asarray(tendon_length, float)[:, None, :, :]
+    else:
+        raise ValueError(f"tendon_mode must be refit or keep, got {tendon_mode!r}")
+    kap = (rl - (Lmin - lt)) / rl
+    st = (Lmax - lt - rl) / rl
+    kmax = np.asarray(max_contraction, float).reshape(B, 1, 1, 6)
+    smax = np.asarray(max_stretch, float).reshape(B, 1, 1, 6)
+    excess = np.maximum.reduce([np.where(np.isnan(kmax), -np.inf, kap - kmax - tolerance),
+                                np.where(np.isnan(smax), -np.inf, st - smax - tolerance),
+                                np.broadcast_to((-lt - tolerance) / rl, kap.shape)]).max(axis=3)
+    within = excess <= 0.0
+    return FitShares(within=within, share=within.mean(axis=1), worst_contraction=kap.max(axis=(1, 2)),
+                     worst_stretch=st.max(axis=(1, 2)), excess=excess)
 
 
 def _rows(batch: DesignBatch, start: int, stop: int) -> DesignBatch:

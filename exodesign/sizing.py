@@ -320,3 +320,211 @@ def size_cvxpy(path_length_max, path_length_min, limits: SizingLimits, tendon: s
                 viol[b, m] = np.inf
     return Sizing(rest_length=rest, tendon_length=tend, violation=viol,
                   binding=np.full((B, M), "lp", dtype=object), standing_length_change=eps0)
+
+
+# ---- robust sizing: the fit draws inside the LP ----------------------------------------------------
+@dataclass(frozen=True)
+class DrawLengths:
+    """Path lengths of every wearer in every fit draw, the scenarios of the robust LP [B, D, S, 6] m.
+
+    Attributes
+    ----------
+    path_length_max, path_length_min, path_length_standing : ndarray [B, D, S, 6] m
+    max_contraction, max_stretch : ndarray [B, 6] — the limits every draw is held to (no margin)
+    tendon_mode : "refit" — standing tendons set again on each displaced fit; "keep" — the nominal
+        tendons, whatever the fit
+    n_drop : draws each wearer may leave out (⌊(1 − share)·D⌋, so that ``share`` of them fit)
+    """
+
+    path_length_max: np.ndarray
+    path_length_min: np.ndarray
+    path_length_standing: np.ndarray
+    max_contraction: np.ndarray
+    max_stretch: np.ndarray
+    tendon_mode: str
+    n_drop: int = 0
+
+
+def draws_left_out(share: float, n_draws: int) -> int:
+    """Draws a wearer may fail and still fit in ``share`` of ``n_draws`` (⌊(1 − share)·D⌋, exact in
+    integers: D − ⌈share·D⌉)."""
+    return int(n_draws - np.ceil(share * n_draws - 1e-9))
+
+
+@dataclass(frozen=True)
+class RobustSizing(Sizing):
+    """A :class:`Sizing` whose rest lengths and tendons also keep the kept fit draws inside the
+    McKibben limits.
+
+    Attributes
+    ----------
+    kept : ndarray [B, D, S] bool — the draws the LP holds (all but ≤ ``n_drop`` per wearer)
+    """
+
+    kept: np.ndarray | None = None
+
+
+def _pair_lower(lo_c, lo_k, up_a, up_s):
+    """max over every pair of a contraction line (C, κ) and a stretch line (A, s) of (C + A)/(κ + s),
+    the l0 that pair needs [B, 6] m."""
+    return np.max([(c + a) / (k + s) for c, k in zip(lo_c, lo_k) for a, s in zip(up_a, up_s)], axis=0)
+
+
+def size_robust(path_length_max, path_length_min, limits: SizingLimits, draws: DrawLengths,
+                tendon: str = "standing", path_length_standing=None) -> RobustSizing:
+    """The sizing LP with every kept fit draw of every wearer as a scenario (the closed form of the
+    module docstring with two groups of lines: the nominal fit at the margins' limits, the draws at
+    the McKibben limits; ``docs/optimize.md``).
+
+    Parameters
+    ----------
+    path_length_max, path_length_min, path_length_standing : ndarray [B, S, 6] m, nominal fit
+    limits : SizingLimits of the nominal fit (limits less the margins, packaging bounds)
+    draws : DrawLengths (the same B designs and S wearers)
+    tendon : {"standing", "per_subject", "shared"}
+
+    Returns
+    -------
+    RobustSizing; where the LP holds, every wearer keeps every limit in every kept draw (to rounding).
+    """
+    Lmax = np.asarray(path_length_max, dtype=np.float64)
+    Lmin = np.asarray(path_length_min, dtype=np.float64)
+    L0 = None if path_length_standing is None else np.asarray(path_length_standing, dtype=np.float64)
+    if tendon == "standing" and draws.tendon_mode == "refit":
+        dA = draws.path_length_max - draws.path_length_standing        # [B, D, S, 6]
+        dC = draws.path_length_standing - draws.path_length_min
+    elif tendon == "standing":
+        assert L0 is not None, "tendon='standing' needs path_length_standing"
+        dA = draws.path_length_max - L0[:, None]
+        dC = L0[:, None] - draws.path_length_min
+    elif tendon in ("per_subject", "shared"):
+        dA, dC = draws.path_length_max, -draws.path_length_min
+    else:
+        raise ValueError(f"tendon must be one of {TENDON_MODES}, got {tendon!r}")
+    kd, sd = np.asarray(draws.max_contraction, float), np.asarray(draws.max_stretch, float)
+    kept = _keep_draws(dA, dC, kd, sd, draws.n_drop)
+    if tendon == "standing":
+        out = _size_standing_robust(Lmax, Lmin, L0, limits, draws, dA, dC, kept)
+    else:
+        out = _size_tendon_robust(Lmax, Lmin, limits, draws, kept, tendon)
+    return RobustSizing(**out, kept=kept)
+
+
+def _masked(a, kept, fill):
+    return np.where(kept[..., None], a, fill)
+
+
+def _size_standing_robust(Lmax, Lmin, L0, limits, draws, dA, dC, kept) -> dict:
+    b = rest_length_bounds(Lmax, Lmin, limits, "standing", L0)
+    assert b.standing is not None and b.tendon_range is not None  # set for tendon="standing"
+    A, C, P, Q = (b.standing[n] for n in "ACPQ")
+    kn, sn = limits.max_contraction, limits.max_stretch
+    kd, sd = np.asarray(draws.max_contraction, float), np.asarray(draws.max_stretch, float)
+    Ad = _masked(dA, kept, -np.inf).max(axis=(1, 2))                    # [B, 6]
+    Cd = _masked(dC, kept, -np.inf).max(axis=(1, 2))
+    if draws.tendon_mode == "refit":                                    # each refit tendon ≥ 0
+        Qd = _masked(draws.path_length_standing, kept, np.inf).min(axis=(1, 2))
+    else:                                                               # the nominal tendons ≥ 0
+        Qd = np.asarray(L0).min(axis=1)
+    lower = {"stroke": b.lower["stroke"],
+             "fit_draws": _pair_lower((C, Cd), (kn, kd), (A, Ad), (sn, sd)),
+             "rest_length_min": b.lower["rest_length_min"],
+             "tendon_max": np.maximum(b.lower["tendon_max"], (P + Ad) / (1.0 + sd))}
+    parts = np.stack(list(lower.values()))
+    l0 = parts.max(axis=0)
+    binding = np.array(list(lower))[parts.argmax(axis=0)]
+    Qm = np.minimum(Q, Qd)
+    upper = np.minimum.reduce([b.upper["rest_length_max"], (Qm - C) / (1.0 - kn), (Qm - Cd) / (1.0 - kd)])
+    violation = np.maximum(l0 - upper, P - Qm)
+    e = np.minimum.reduce([sn * l0 - A, sd * l0 - Ad, Qm - l0])         # the longest admissible muscle
+    return dict(rest_length=l0, tendon_length=L0 - (l0 + e)[:, None, :], violation=violation, binding=binding,
+                standing_length_change=e / l0)
+
+
+def _size_tendon_robust(Lmax, Lmin, limits, draws, kept, tendon) -> dict:
+    """per_subject / shared tendons kept in the draws: each wearer's tendon holds its nominal fit
+    (margins' limits, packaging bounds) and its kept draws (McKibben limits, tendon ≥ 0)."""
+    shape = Lmax.shape
+    kn, sn = _per_design(limits.max_contraction), _per_design(limits.max_stretch)
+    kd, sd = draws.max_contraction[:, None, :], draws.max_stretch[:, None, :]
+    t_lo = np.maximum(_per_design(limits.tendon_min), 0.0)
+    t_max = _per_design(limits.tendon_max)
+    Dmax = _masked(draws.path_length_max, kept, -np.inf).max(axis=1)   # [B, S, 6]
+    Dmin = _masked(draws.path_length_min, kept, np.inf).min(axis=1)
+    Dmax, Dmin = np.maximum(Dmax, -1e300), np.minimum(Dmin, 1e300)      # a wearer with every draw left out
+    if tendon == "shared":
+        Lmax, Lmin = Lmax.max(axis=1, keepdims=True), Lmin.min(axis=1, keepdims=True)
+        Dmax, Dmin = Dmax.max(axis=1, keepdims=True), Dmin.min(axis=1, keepdims=True)
+    hi = ((Lmax, sn), (Dmax, sd))          # tendon ≥ L − (1 + s)·l0
+    lo = ((Lmin, kn), (Dmin, kd))          # tendon ≤ L − (1 − κ)·l0
+    stroke = np.max([(a - c) / (s + k) for a, s in hi for c, k in lo], axis=0).max(axis=1)
+    nominal = ((Lmax - Lmin) / (sn + kn)).max(axis=1)
+    lower = {"stroke": nominal, "fit_draws": stroke,
+             "rest_length_min": np.broadcast_to(limits.rest_length_min, nominal.shape),
+             "tendon_max": np.max([(a - t_max) / (1.0 + s) for a, s in hi], axis=0).max(axis=1)}
+    parts = np.stack(list(lower.values()))
+    l0 = parts.max(axis=0)
+    binding = np.array(list(lower))[parts.argmax(axis=0)]
+    upper = np.minimum(limits.rest_length_max,
+                       np.min([(c - t_lo) / (1.0 - k) for c, k in lo], axis=0).min(axis=1))
+    violation = np.maximum(l0 - upper, (t_lo - t_max).max(axis=1))
+    tend = np.maximum.reduce([np.broadcast_to(t_lo, Lmax.shape)] + [a - (1.0 + s) * l0[:, None, :] for a, s in hi])
+    return dict(rest_length=l0, tendon_length=np.broadcast_to(tend, shape).copy(),
+                violation=violation, binding=binding)
+
+
+def _keep_draws(dA, dC, kd, sd, n_drop: int, top: int = 64) -> np.ndarray:
+    """Which draws the robust LP holds [B, D, S] bool: all, but up to ``n_drop`` per wearer left
+    out by a greedy rule (the scenario approach).
+
+    The draws' part of l0 is (max A' + max C')/(κ + s) per muscle over the kept draws (module
+    docstring), so a draw is worth leaving out only where it holds one of these maxima. Each round
+    leaves out, per design, the draw whose removal lowers Σ_m (max A'_m + max C'_m)/(κ_m + s_m) most,
+    among wearers with draws still to leave out; it stops when no removal lowers it. The rule looks
+    at each term's ``top`` largest draws. Any choice with ≤ ``n_drop`` per wearer keeps ``share`` of
+    the draws, so the LP's feasibility implies ``robust.fit`` whatever the rule leaves out.
+    """
+    B, D, S, M = dA.shape
+    kept = np.ones((B, D, S), dtype=bool)
+    if n_drop <= 0:
+        return kept
+    w = 1.0 / (kd + sd)                                                # [B, 6] m of l0 per m of path
+    V = np.concatenate([dA * w[:, None, None, :], dC * w[:, None, None, :]], axis=3)   # [B, D, S, 12]
+    V = np.moveaxis(V, 2, 1).reshape(B, S * D, 2 * M)                  # position s·D + d
+    N = S * D
+    # at most n_drop draws of a wearer go, so each term's maximum stays ≥ every wearer's
+    # (n_drop + 1)-th largest draw: nothing below that floor can be uncovered
+    floor = -np.partition(-V.reshape(B, S, D, 2 * M), n_drop, axis=2)[:, :, n_drop, :].max(axis=1)   # [B, 12]
+    T = min(N, top)
+    idx = np.argpartition(-V, T - 1, axis=1)[:, :T, :] if T < N else np.broadcast_to(
+        np.arange(N)[None, :, None], V.shape).copy()
+    vals = np.take_along_axis(V, idx, axis=1)
+    srt = np.argsort(-vals, axis=1, kind="stable")
+    idx, vals = np.take_along_axis(idx, srt, axis=1), np.maximum(np.take_along_axis(vals, srt, axis=1), floor[:, None, :])
+    beyond = vals[:, -1, :] if T < N else floor                       # [B, 12] what lies past the list
+    alive = vals > floor[:, None, :]                                   # entries a removal can matter for
+    budget = np.full((B, S), n_drop)
+    rows = np.arange(B)
+    for _ in range(n_drop * S):
+        first = alive.argmax(axis=1)                                   # [B, 12]
+        has1 = np.take_along_axis(alive, first[:, None, :], axis=1)[:, 0, :]
+        top1 = np.where(has1, np.take_along_axis(vals, first[:, None, :], axis=1)[:, 0, :], beyond)
+        rest = alive.copy()
+        np.put_along_axis(rest, first[:, None, :], False, axis=1)
+        second = rest.argmax(axis=1)
+        has2 = np.take_along_axis(rest, second[:, None, :], axis=1)[:, 0, :]
+        top2 = np.where(has2, np.take_along_axis(vals, second[:, None, :], axis=1)[:, 0, :], beyond)
+        pos = np.where(has1, np.take_along_axis(idx, first[:, None, :], axis=1)[:, 0, :], -1)   # [B, 12]
+        gain_k = np.where(has1, top1 - np.maximum(top2, floor), 0.0)
+        gain = ((pos[:, :, None] == pos[:, None, :]) * gain_k[:, None, :]).sum(axis=2)
+        gain = np.where(has1 & (budget[rows[:, None], np.maximum(pos, 0) // D] > 0), gain, 0.0)
+        j = gain.argmax(axis=1)
+        go = gain[rows, j] > 0.0
+        if not go.any():
+            break
+        b = rows[go]
+        p = pos[b, j[go]]
+        alive[b] &= idx[b] != p[:, None, None]
+        budget[b, p // D] -= 1
+        kept[b, p % D, p // D] = False
+    return kept

@@ -391,6 +391,11 @@ class Optimizer(_Strict):
         default=False, description="generation-synchronous search: the same seed gives the same trials for any "
                                    "number of workers (and after a resume); workers wait for each other once per "
                                    "generation")
+    operators: Literal["exodesign", "optuna"] = Field(
+        default="exodesign", description="nsga2's variation: exodesign — the base design in the first generation, "
+                                         "SBX and polynomial mutation within each muscle's coordinates, a muscle taken "
+                                         "whole from the parent that keeps its constraints, violations over their "
+                                         "scales; optuna — optuna's NSGAIISampler, trial for trial")
     polish: Literal["none", "recommended", "front"] = Field(
         default="none", description="polish the recommended design, or every design of the 'both' Pareto set, "
                                     "with scipy (COBYLA, ε-constraint) after the search")

@@ -63,6 +63,10 @@ class Space:
     dists: dict                # name → optuna distribution (variables, then sizes)
     constraint_names: list
     n_obj: int
+    operators: str = "optuna"  # optimizer.operators: "exodesign" (DesignNSGAII) or "optuna" (NativeNSGAII)
+    scales: dict | None = None # constraint name → its violation scale (Problem.violation_scales)
+    blocks: tuple = ()         # (variable names, size names, constraint names) of each muscle (Problem.muscle_blocks)
+    base: dict | None = None   # the base design's params (variables and sizes)
 
 
 def search_space(problem) -> Space:
@@ -73,7 +77,12 @@ def search_space(problem) -> Space:
     sizes = [(n, tuple(c)) for n, (_, c) in zip(space.size_names, space.size_choices)]
     dists = {n: FloatDistribution(lo, hi, step=st) for n, lo, hi, st in variables}
     dists.update({n: CategoricalDistribution(c) for n, c in sizes})
-    return Space(variables, sizes, dists, list(problem.constraint_names), len(problem.objective_names))
+    base = dict(zip(space.names, space.base_vector().tolist()))
+    base.update({n: space.fixed_sizes[i] if space.fixed_sizes[i] in c else c[0]
+                 for n, (i, c) in zip(space.size_names, space.size_choices)})
+    return Space(variables, sizes, dists, list(problem.constraint_names), len(problem.objective_names),
+                 operators=problem.study.optimizer.operators, scales=problem.violation_scales,
+                 blocks=problem.muscle_blocks(), base=base)
 
 
 def space_signature(problem) -> dict:

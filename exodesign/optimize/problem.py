@@ -48,12 +48,18 @@ from ..assistance import asked_for_gait
 from ..geometry import MUSCLE_NAMES
 from ..kinematics import PreparedGait, peaks, prepare_gait, torque_capacity
 from ..pneumatics import pneumatic_summary, table_options
-from ..robustness import FitDraws, draw_fit_errors, fit_shares, point_map
-from ..sizing import SizingLimits, size_closed_form, size_cvxpy
+from ..robustness import FitDraws, draw_fit_errors, draw_path_lengths, fit_shares, point_map
+from ..sizing import DrawLengths, SizingLimits, draws_left_out, size_closed_form, size_cvxpy, size_robust
 from ..study import ACTION_MUSCLE, ASSIST_OBJECTIVES, Study
 
 if TYPE_CHECKING:
     from ..gait.population import GaitSet
+
+
+#: The violation of each constraint family that counts as one unit in a total violation
+#: (feasibility-first ranking): 1 cm of empty rest-length interval, 1 mm of moment arm, 10 % of a
+#: torque requirement, 1 percentage point of the fit draws' limits, 10 % of an assistance bound.
+VIOLATION_SCALES = {"sizing": 0.01, "moment_arm": 0.001, "torque": 0.1, "robust": 1.0, "assist": 0.1}
 
 
 @dataclass(frozen=True)
@@ -177,6 +183,30 @@ class Problem:
         lim = study.limits
         self.min_moment_arm = lim.min_moment_arm_m
 
+    @property
+    def violation_scales(self) -> dict:
+        """Constraint name → the violation that counts as one unit when violations are summed
+        (:data:`VIOLATION_SCALES` by family, ``docs/optimize.md``)."""
+        return {n: VIOLATION_SCALES[n.split(".")[0]] for n in self.constraint_names}
+
+    def muscle_blocks(self) -> tuple:
+        """Per muscle: (its variable names, its size names, the constraints only it sets): every
+        ``sizing.``, ``moment_arm.`` and ``torque.`` constraint depends on one muscle's geometry
+        (and the followers that move with it), so a muscle's coordinates taken whole from a parent
+        keep that parent's values of these constraints."""
+        sp = self.space
+        out = []
+        for i, m in enumerate(MUSCLE_NAMES):
+            var = [v for v in sp.variables if v.muscle == i]
+            moved = {i} | {f[0] for v in var for f in v.followers}
+            if not var and i not in {j for j, _ in sp.size_choices}:
+                continue
+            cons = [f"{c}.{MUSCLE_NAMES[j]}" for j in sorted(moved) for c in ("sizing", "moment_arm")]
+            cons += [f"torque.{r.action}.{r.gait}" for r in self.requirements if ACTION_MUSCLE[r.action] in moved]
+            sizes = [n for n, (j, _) in zip(sp.size_names, sp.size_choices) if j in moved]
+            out.append((tuple(v.name for v in var), tuple(sizes), tuple(cons)))
+        return tuple(out)
+
     def with_gaits(self, gaits: dict, fit_draws: bool = True) -> "Problem":
         """The same problem (design space, margins, assistance tables, the same fit draws unless
         ``fit_draws`` is False) on other wearers."""
@@ -298,7 +328,17 @@ class Problem:
         k_size, s_size = self.sizing_limits(par)
         limits = SizingLimits.make(k_size, s_size, ds.rest_length_m[0],
                                    ds.rest_length_m[1], ds.tendon_length_m[0], ds.tendon_length_m[1])
-        if ds.sizing == "cvxpy":
+        drawn = None
+        if self.fit_draws is not None:
+            drawn = draw_path_lengths(batch, self.fit_draws, self.points, [self.gaits[g].prepared for g in order])
+        if drawn is not None:
+            rob = self.study.robustness
+            assert rob is not None  # the fit draws come from the robustness block
+            sz = size_robust(Lmax, Lmin, limits, DrawLengths(
+                *drawn, max_contraction=par["max_contraction"], max_stretch=par["max_stretch"],
+                tendon_mode=self.fit_tendon_mode, n_drop=draws_left_out(rob.share, self.fit_draws.n_draws)),
+                tendon=ds.tendon, path_length_standing=L0)
+        elif ds.sizing == "cvxpy":
             sz = size_cvxpy(Lmax, Lmin, limits, tendon=ds.tendon, path_length_standing=L0)
             sz = replace(sz, violation=np.where(np.isfinite(sz.violation), sz.violation, 1.0),
                          rest_length=np.nan_to_num(sz.rest_length, nan=ds.rest_length_m[1]))
@@ -342,10 +382,10 @@ class Problem:
             fit = fit_shares(batch, self.fit_draws, self.points, [self.gaits[g].prepared for g in order],
                              rest_length=l0, max_contraction=par["max_contraction"], max_stretch=par["max_stretch"],
                              tendon_mode=self.fit_tendon_mode, tendon_length=sz.tendon_length,
-                             standing_length_change=sz.standing_length_change)
+                             standing_length_change=sz.standing_length_change, lengths=drawn)
             rob = self.study.robustness
             assert rob is not None  # the fit draws come from the robustness block
-            G = np.concatenate([G, (rob.share - fit.min_share)[:, None]], axis=1)
+            G = np.concatenate([G, fit.deficit_points(rob.share)[:, None]], axis=1)
         if pn:
             a = self.study.assistance
             assert a is not None  # pneumatics run only for an assistance block

@@ -49,7 +49,7 @@ from .loop import (Front, LocalStore, LoopState, absorb, check_signature, now, q
 from .optuna_private import trial_id
 from .pareto import study_reference_point
 from .progress import make_progress
-from .samplers import make_proposer
+from .nsga2 import make_proposer
 from .storage import (RunFolderLock, StorageError, is_journal_url, open_storage, read_run_json, run_storage_url,
                       shown_url, study_names, write_run_json)
 

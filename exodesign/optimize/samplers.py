@@ -149,14 +149,6 @@ def native_supported(algorithm: str, dists: dict) -> bool:
         for d in dists.values()) and bool(_fixed_space(dists))
 
 
-def make_proposer(algorithm: str, population_size: int, seed, space):
-    """The proposer of a run: :class:`NativeNSGAII` where it applies, else :class:`OptunaProposer`."""
-    if native_supported(algorithm, space.dists):
-        return NativeNSGAII(population_size, seed, space)
-    return OptunaProposer(make_sampler(algorithm, population_size, seed, space.dists), space,
-                          remake=lambda s: make_sampler(algorithm, population_size, s, space.dists))
-
-
 class Batch:
     """Asked trials: X [B, n_var] (m), S [B, n_size] (indices) or None, the proposer's handles."""
 
@@ -256,17 +248,20 @@ class _quiet:
 class _Rec:
     """A trial of the history as NSGA-II sees it."""
 
-    __slots__ = ("number", "complete", "values", "cons", "feasible", "penalty", "gen", "params")
+    __slots__ = ("number", "complete", "values", "cons", "feasible", "penalty", "gen", "params", "constraints")
 
-    def __init__(self, number, complete, values, constraints: dict, gen, params):
+    def __init__(self, number, complete, values, constraints: dict, gen, params, scales: dict | None = None):
         self.number = number
         self.complete = complete
         self.values = values
         self.cons = len(constraints) > 0
         self.feasible = all(v <= 0 for v in constraints.values())
-        self.penalty = sum(v for v in constraints.values() if v > 0)
+        # the total violation (optuna's: the plain sum; with scales, each violation over its scale)
+        self.penalty = (sum(v for v in constraints.values() if v > 0) if scales is None
+                        else sum(v / scales.get(k, 1.0) for k, v in constraints.items() if v > 0))
         self.gen = gen
         self.params = params
+        self.constraints = constraints
 
 
 def _pareto_front_unique_sorted(u: np.ndarray) -> np.ndarray:
@@ -401,6 +396,9 @@ class _Parents:
 class NativeNSGAII:
     """optuna 5.1's NSGAIISampler, same RNG calls, for a fixed float/categorical space (module doc)."""
 
+    #: constraint name → the violation that counts as 1 in the total (None: optuna's plain sum)
+    scales: dict | None = None
+
     def __init__(self, population_size: int, seed, space, crossover_prob: float = 0.9, swapping_prob: float = 0.5):
         self.space = space
         self.pop_size = int(population_size)
@@ -454,7 +452,7 @@ class NativeNSGAII:
     def add(self, trials) -> None:
         for t in trials:
             rec = _Rec(len(self.history), t.state == TrialState.COMPLETE, t.values, t.constraints,
-                       t.system_attrs.get(GENERATION_KEY), t.params)
+                       t.system_attrs.get(GENERATION_KEY), t.params, self.scales)
             self.history.append(rec)
             self._count(rec)
 
@@ -543,6 +541,11 @@ class NativeNSGAII:
 
     def propose(self, B: int) -> Batch:
         gen = self._max_gen + (1 if self._n_at_max >= self.pop_size else 0)
+        return self._batch(self._proposals(B, gen), gen)
+
+    def _proposals(self, B: int, gen: int) -> list[dict[str, Any]]:
+        """The params of B children of sampler generation ``gen`` (optuna's children, then its
+        random sampler for every param a child leaves unset)."""
         rel: list[dict[str, Any]] = [{} for _ in range(B)]
         if gen > 0 and B:
             first = self._parent_population(gen)
@@ -579,6 +582,11 @@ class NativeNSGAII:
                 else:
                     low, high, step = d
                     rel[i][name] = float(np.clip(np.round((x - low) / step) * step + low, low, high))
+        return rel
+
+    def _batch(self, rel: list, gen: int) -> Batch:
+        """Asked trials of sampler generation ``gen`` with params ``rel`` (RUNNING until told)."""
+        B = len(rel)
         space = self.space
         X = np.empty((B, len(space.variables)))
         S = np.empty((B, len(space.sizes)), dtype=int) if space.sizes else None
@@ -605,7 +613,7 @@ class NativeNSGAII:
         constraints = {c: float(g) for c, g in outcome["constraints"]}
         values = None if outcome["values"] is None else [float(v) for v in outcome["values"]]
         state = TrialState.COMPLETE if values is not None else TrialState.FAIL
-        fresh = _Rec(rec.number, values is not None, values, constraints, batch.gen, rec.params)
+        fresh = _Rec(rec.number, values is not None, values, constraints, batch.gen, rec.params, self.scales)
         self.history[rec.number] = fresh
         self._count(fresh)
         batch.told[j] = _finished_trial(state, values, rec.params, self.dists, outcome, sys_attrs, batch.t_start,

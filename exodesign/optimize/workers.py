@@ -57,7 +57,7 @@ from .optuna_private import study_id
 from .pareto import study_reference_point
 from .progress import make_progress
 from .runner import RunResult
-from .samplers import make_proposer
+from .nsga2 import make_proposer
 from .storage import (SEED_DERIVATION, RunFolderLock, SharedStore, StorageError, StorageHandle, is_evaluated_trial,
                       is_shared_url, open_storage, read_run_json, recorded_storage_url, run_storage_url, same_storage,
                       shown_url, stored_url, study_names, write_run_json)
