@@ -374,8 +374,8 @@ def _boundary(problem_u, x, si, names) -> tuple:
                            f"< {1000 * problem_u.min_moment_arm:.1f} mm")
         elif fam == "robust":
             need = problem_u.study.robustness.share
-            details.append(f"{c}: the least-served wearer keeps the limits in {100 * (need - ev.G[0, k]):.1f} % of "
-                           f"the fit draws (required {100 * need:g} %)")
+            details.append(f"{c}: the least-served wearer keeps the limits in {100 * ev.fit_share[0]:.1f} % of "
+                           f"the fit draws (required {100 * need:g} %; {ev.G[0, k]:.2f} points short)")
         else:
             details.append(f"{c}: capacity {100 * (1 - ev.G[0, k]):.1f} % of the requirement")
     return tuple(fails), "; ".join(details)

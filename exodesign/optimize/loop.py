@@ -69,7 +69,10 @@ class Space:
     base: dict | None = None   # the base design's params (variables and sizes)
 
 
-def search_space(problem) -> Space:
+def search_space(problem, operators: str = "exodesign") -> Space:
+    """The problem as the proposers see it; ``operators`` is ``optimizer.operators``. A problem
+    without ``violation_scales`` / ``muscle_blocks`` (a test problem) sums its violations plainly
+    and varies every coordinate as one block."""
     space = problem.space
     bounds = np.asarray(space.bounds, dtype=float)
     steps = list(getattr(space, "steps", None) or [None] * len(space.names))
@@ -77,12 +80,14 @@ def search_space(problem) -> Space:
     sizes = [(n, tuple(c)) for n, (_, c) in zip(space.size_names, space.size_choices)]
     dists = {n: FloatDistribution(lo, hi, step=st) for n, lo, hi, st in variables}
     dists.update({n: CategoricalDistribution(c) for n, c in sizes})
-    base = dict(zip(space.names, space.base_vector().tolist()))
-    base.update({n: space.fixed_sizes[i] if space.fixed_sizes[i] in c else c[0]
-                 for n, (i, c) in zip(space.size_names, space.size_choices)})
+    base = None
+    if hasattr(space, "base_vector"):
+        base = dict(zip(space.names, space.base_vector().tolist()))
+        base.update({n: space.fixed_sizes[i] if space.fixed_sizes[i] in c else c[0]
+                     for n, (i, c) in zip(space.size_names, space.size_choices)})
     return Space(variables, sizes, dists, list(problem.constraint_names), len(problem.objective_names),
-                 operators=problem.study.optimizer.operators, scales=problem.violation_scales,
-                 blocks=problem.muscle_blocks(), base=base)
+                 operators=operators, scales=getattr(problem, "violation_scales", None),
+                 blocks=problem.muscle_blocks() if hasattr(problem, "muscle_blocks") else (), base=base)
 
 
 def space_signature(problem) -> dict:
@@ -106,7 +111,7 @@ def check_signature(persistent, signature, n_obj, url) -> None:
     stored = persistent.user_attrs.get("exodesign")
     if stored is None:
         raise StorageError(f"storage {shown_url(url)}: study {persistent.study_name!r} was not written by exodesign")
-    for key in ("objectives", "constraints", "variables", "sizes", "algorithm", "population_size"):
+    for key in ("objectives", "constraints", "variables", "sizes", "algorithm", "operators", "population_size"):
         if stored.get(key) != signature.get(key):
             raise StorageError(f"cannot resume study {persistent.study_name!r}: its {key} changed since the run "
                                f"started ({stored.get(key)} → {signature.get(key)})")

@@ -28,7 +28,8 @@ from typing import Any
 
 import numpy as np
 
-from .samplers import NativeNSGAII, OptunaProposer, _Parents, make_sampler, native_supported
+from . import samplers
+from .samplers import NativeNSGAII, OptunaProposer, _Parents
 
 __all__ = ["DesignNSGAII", "make_proposer", "sbx", "polynomial_mutation"]
 
@@ -177,9 +178,10 @@ def make_proposer(algorithm: str, population_size: int, seed, space):
     """The proposer of a run: for ``nsga2``, :class:`DesignNSGAII` (``optimizer.operators:
     exodesign``) or :class:`NativeNSGAII` (``optuna``: optuna's NSGAIISampler trial for trial) where
     the space allows it, else :class:`OptunaProposer` on optuna's sampler."""
-    if native_supported(algorithm, space.dists):
+    if samplers.native_supported(algorithm, space.dists):
         if space.operators == "exodesign":
             return DesignNSGAII(population_size, seed, space)
         return NativeNSGAII(population_size, seed, space)
-    return OptunaProposer(make_sampler(algorithm, population_size, seed, space.dists), space,
-                          remake=lambda s: make_sampler(algorithm, population_size, s, space.dists))
+    make = samplers.make_sampler                 # looked up at call time (tests swap in optuna's stock samplers)
+    return OptunaProposer(make(algorithm, population_size, seed, space.dists), space,
+                          remake=lambda s: make(algorithm, population_size, s, space.dists))

@@ -55,7 +55,7 @@ REFERENCE_POINT = {"walking_velocity": 2.0, "running_velocity": 4.0, "volume": 1
 
 
 #: Constraint families and their units (``Problem.constraint_names``: ``<family>.<...>``).
-CONSTRAINT_UNITS = {"sizing": "m", "moment_arm": "m", "torque": "-", "robust": "share of draws", "assist": "-"}
+CONSTRAINT_UNITS = {"sizing": "m", "moment_arm": "m", "torque": "-", "robust": "points", "assist": "-"}
 
 #: Relative distance to a constraint's bound under which it counts as binding (1 %).
 NEAR_BOUND = 0.01

@@ -345,6 +345,27 @@ class RunAnalysis:
     workers: list
     warnings: list
     views: dict | None = None
+    convergence: dict | None = None
+
+
+def run_convergence(study, problem, table, both) -> dict | None:
+    """How converged a run is (:func:`exodesign.optimize.fronts.convergence` on the ``both`` set):
+    ``sentence``, ``share`` of the reference front's hypervolume (None without one), ``growth`` over
+    the last generations, ``converged``, ``first_feasible_generation`` (None: no feasible trial) and
+    ``generations``; None for a one-objective study."""
+    from .fronts import convergence, load_reference_front
+    from .views import hypervolume_history
+
+    if len(both.objectives) < 2 or not len(table):
+        return None
+    hist = hypervolume_history(table, both.objectives)
+    feasible_gens = hist["generation"][hist["n_feasible"] > 0]          # n_feasible counts up to each generation
+    front = load_reference_front(study, {g: gd.gaitset for g, gd in problem.gaits.items()})
+    c = convergence(hist["hypervolume"].tolist(), front, both.F if front is not None else None)
+    first = int(feasible_gens.iloc[0]) if len(feasible_gens) else None
+    return {"sentence": c.sentence(), "share": c.share, "growth": c.growth, "window": c.window,
+            "converged": c.converged, "first_feasible_generation": first, "generations": int(len(hist)),
+            "reference_front_trials": None if front is None else front.trials}
 
 
 def _read_back(design, source: str):
@@ -603,9 +624,11 @@ def analyse_run(study, problem, optuna_study, figures: bool = True) -> RunAnalys
         }
     counts = trial_counts(optuna_study)
     counts["feasible"] = int(table["feasible"].sum()) if len(table) else 0
+    conv = run_convergence(study, problem, table, sets["both"]) if "both" in sets else None
     return RunAnalysis(study=study, problem=problem, optuna_study_name=optuna_study.study_name, table=table,
                        sets=sets, least=least, exported=exported, X=X, SI=SI, ev=ev, row_of=row_of, limits=limits,
                        designs=designs, check=check, polished=polished, polished_designs=polished_designs,
                        chart=chart, answer=answer, recommended=rec, verdict=v, diagnosis=diagnosis, pneumatics=pneu,
-                       figure_design=fig, hypervolume=hv, counts=counts, workers=worker_registry(optuna_study), warnings=warn)
+                       figure_design=fig, hypervolume=hv, counts=counts, workers=worker_registry(optuna_study), warnings=warn,
+                       convergence=conv)
 

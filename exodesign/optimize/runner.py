@@ -140,9 +140,9 @@ def run_study(study, problem, run_dir, *, storage_url=None, resume: bool = False
     run_dir = Path(run_dir)
     n_obj = len(problem.objective_names)
     ref = study_reference_point(study)
-    space = search_space(problem)
+    space = search_space(problem, opt.operators)
     signature = space_signature(problem)
-    signature.update(algorithm=opt.algorithm, population_size=pop_size, seed=base_seed)
+    signature.update(algorithm=opt.algorithm, operators=opt.operators, population_size=pop_size, seed=base_seed)
     if opt.deterministic:
         raise ValueError("the deterministic mode runs through exodesign.optimize.workers.run_workers")
 

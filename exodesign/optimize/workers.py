@@ -149,7 +149,8 @@ def open_shared_study(study, problem, url, *, create: bool, must_be_new: bool = 
         raise StorageError(f"nothing to resume: storage {shown_url(url)} holds no study named {name!r}")
     base_seed = int(opt.seed if seed is None else seed)
     signature = space_signature(problem)
-    signature.update(algorithm=opt.algorithm, population_size=int(opt.population_size), seed=base_seed)
+    signature.update(algorithm=opt.algorithm, operators=opt.operators, population_size=int(opt.population_size),
+                     seed=base_seed)
     if opt.deterministic:
         signature.update(deterministic=True, deterministic_chunks=deterministic_chunks(
             int(opt.population_size), workers, shared_storage=handle.kind == "rdb"))
@@ -285,7 +286,7 @@ def run_worker(study, problem, storage_url, *, index: int | None = None, seed: i
                        storage_url=shared.url, host=socket.gethostname(), pid=os.getpid(), notes=list(shared.notes))
     pop_size = int(opt.population_size)
     n_obj = len(problem.objective_names)
-    space = search_space(problem)
+    space = search_space(problem, opt.operators)
     front = Front(n_obj, study_reference_point(study))
     state = LoopState()
     shared_trials = SharedTrials(store)
@@ -393,7 +394,7 @@ def _deterministic_loop(study, problem, shared: SharedStudy, index: int, res: Wo
     store = shared.store
     pop_size = int(opt.population_size)
     n_obj = len(problem.objective_names)
-    space = search_space(problem)
+    space = search_space(problem, opt.operators)
     constraint_names = space.constraint_names
     n_chunks = int(shared.signature.get("deterministic_chunks") or deterministic_chunks(pop_size))
     base_seed = shared.base_seed

@@ -179,6 +179,7 @@ def write_run_folder(run_dir, analysis, *, study_path=None, seed=None, storage_u
         "pareto_sets": {k: {"objectives": list(s.objectives), "n": len(s), "knee_trial": s.knee_trial}
                         for k, s in sets.items()},
         "hypervolume": {k: v["hypervolume"] for k, v in a.hypervolume.items()},
+        "convergence": a.convergence,
         "recommended": rec,
         "verdict": _verdict_metadata(verdict),
         "margin_diagnosis": a.diagnosis,
@@ -574,6 +575,13 @@ def _report_md(study, problem, table, sets, least, ev, row_of, rec, hv, check, m
     s += ("Of each set, in the minimised form (torque margin as −margin), up to its reference point "
           "(`exodesign.optimize.pareto.REFERENCE_POINT`, stored units):\n\n")
     s += md_table(["set", "hypervolume", "reference point", "points better than it", "units"], rows) + "\n"
+    conv = meta.get("convergence")
+    if conv:
+        first = conv["first_feasible_generation"]
+        s += (f"**Convergence** (`both`): {conv['sentence']}. First feasible design in generation "
+              f"{'–' if first is None else first} of {conv['generations']}"
+              + (f"; the reference front comes from {conv['reference_front_trials']:,} trials "
+                 "(`exodesign/data/fronts/`)" if conv["reference_front_trials"] else "") + ".\n\n")
 
     s += "## Constraints: which bind\n\n"
     summ = P.constraint_summary(table, problem.constraint_names)

@@ -87,12 +87,13 @@ class SyntheticProblem:
 
 
 def synthetic_study(name="t", population_size=10, trials=40, seed=1, algorithm="nsga2", objectives=None,
-                    time_budget_s=None, storage=None, deterministic=False):
+                    time_budget_s=None, storage=None, deterministic=False, operators="exodesign"):
     from exodesign.study import study_from_dict
 
     d = {"name": name, "design_space": {"variables": [{"delta_m": [-0.03, 0.03]}]},
          "optimizer": {"algorithm": algorithm, "population_size": population_size, "trials": trials,
-                       "seed": seed, "time_budget_s": time_budget_s, "deterministic": deterministic}}
+                       "seed": seed, "time_budget_s": time_budget_s, "deterministic": deterministic,
+                       "operators": operators}}
     if objectives is not None:
         d["objectives"] = objectives
     if storage is not None:

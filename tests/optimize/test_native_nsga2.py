@@ -109,7 +109,7 @@ def test_native_nsga2_resumes_as_the_stock_sampler():
 
 def test_runner_native_equals_runner_stock_with_a_resume(tmp_path, monkeypatch):
     def run(folder):
-        st = synthetic_study(population_size=10, trials=45, seed=2)
+        st = synthetic_study(population_size=10, trials=45, seed=2, operators="optuna")
         run_study(st, SyntheticProblem(sizes=True, nan_share=0.1), folder, progress=False)
         return run_study(st, SyntheticProblem(sizes=True, nan_share=0.1), folder, trials=110, resume=True,
                          progress=False).study.get_trials(deepcopy=False)

@@ -105,7 +105,7 @@ def test_same_seed_same_trials(tmp_path):
 
 @pytest.mark.parametrize("algorithm", ["nsga2", "nsga3", "tpe", "random"])
 def test_fast_samplers_propose_what_stock_optuna_proposes(tmp_path, monkeypatch, algorithm):
-    fast = run_study(synthetic_study(trials=50, seed=5, algorithm=algorithm), SyntheticProblem(sizes=True),
+    fast = run_study(synthetic_study(trials=50, seed=5, algorithm=algorithm, operators="optuna"), SyntheticProblem(sizes=True),
                      tmp_path / "fast", progress=False)
 
     def stock(alg, pop, seed, space):
@@ -120,7 +120,7 @@ def test_fast_samplers_propose_what_stock_optuna_proposes(tmp_path, monkeypatch,
 
     monkeypatch.setattr(samplers, "make_sampler", stock)
     monkeypatch.setattr(samplers, "NATIVE_NSGA2", False)
-    slow = run_study(synthetic_study(trials=50, seed=5, algorithm=algorithm), SyntheticProblem(sizes=True),
+    slow = run_study(synthetic_study(trials=50, seed=5, algorithm=algorithm, operators="optuna"), SyntheticProblem(sizes=True),
                      tmp_path / "stock", progress=False)
     assert _signature(fast.study.trials) == _signature(slow.study.trials)
 
@@ -253,7 +253,7 @@ def test_journal_records_replay_to_the_trials_held_in_memory(tmp_path):
     """The journal commit puts FrozenTrials into the storage's replay state instead of replaying
     its own lines: they equal, field by field, what plain optuna reads back from the file — every
     trial, values, named constraints, params, distributions, attrs, datetimes, ids."""
-    res = run_study(synthetic_study(population_size=10, trials=95, seed=3),
+    res = run_study(synthetic_study(population_size=10, trials=95, seed=3, operators="optuna"),
                     SyntheticProblem(sizes=True, nan_share=0.2), tmp_path / "run", progress=False)
     held = res.study.get_trials(deepcopy=False)
     plain = _journal_study(tmp_path / "run").get_trials(deepcopy=False)
