@@ -28,6 +28,7 @@ import pandas as pd
 from scipy.interpolate import CubicSpline
 
 from ..errors import GaitDataError
+from ..numerics import power
 from .series import AngleSeries, readonly
 from .validate import MIN_SAMPLES_PER_CYCLE, check_finite, check_time
 
@@ -382,7 +383,7 @@ def alexander_stride_length(speed_mps, leg_length_m, g: float = G) -> np.ndarray
     """Stride length λ [m] = 2.3 h (v²/(g h))^0.3 (Alexander 1984). speed [m/s], h [m]."""
     v = np.asarray(speed_mps, dtype=np.float64)
     h = np.asarray(leg_length_m, dtype=np.float64)
-    return ALEXANDER_A * h * (v ** 2 / (g * h)) ** ALEXANDER_B
+    return ALEXANDER_A * h * power(v ** 2 / (g * h), ALEXANDER_B)     # the same last bit on any CPU
 
 
 def alexander_stride_duration(speed_mps, leg_length_m, g: float = G) -> np.ndarray:

@@ -7,18 +7,21 @@ to change:
 * **Feasibility first on comparable violations** — a trial's total violation is Σ max(0, g)/scale
   (``Problem.violation_scales``), so no constraint family drowns the others in the constrained
   domination of the tournaments and of the elite selection.
-* **A start at the base design** — the first trial of a run is the base design (clipped into the
-  bounds); the rest of generation 0 is uniform over the box.
+* **A start at the base design** — the first trial of a run is the base design (``Space.base``,
+  clipped into the bounds by ``search_space``); the rest of generation 0 is uniform over the box.
 * **Variation by muscle** — the ``sizing.``, ``moment_arm.`` and ``torque.`` constraints of a
-  muscle depend on its own coordinates only (``Problem.muscle_blocks``). For each muscle, a child
+  muscle depend on its own coordinates only (``Problem.muscle_blocks``; with fit draws nearly,
+  the draws left out being chosen for all muscles together). For each muscle, a child
   takes the coordinates of the parent that keeps that muscle's constraints when only one does (or
   of the less-violating parent when neither does) — the repair — and otherwise mixes the two
   parents' coordinates by simulated binary crossover (SBX, Deb & Agrawal 1995, η_c); then every
   coordinate is mutated with probability 1/n by the bounded polynomial mutation (Deb & Goyal
   1996, η_m). Sizes go with their muscle and are resampled with the same probability.
 
-Every random number comes from the sampler's ``RandomState`` streams, in a fixed order: the same
-seed gives the same trials (and the deterministic mode's per-generation reseeding applies).
+Every random number comes from the sampler's ``RandomState`` streams, in a fixed order, and the
+powers go through the C library (:func:`exodesign.numerics.power`, not numpy's SIMD ones): the
+same seed gives the same trials on any CPU (and the deterministic mode's per-generation reseeding
+applies).
 The SBX and polynomial mutation are pymoo's bounded forms (``pymoo.operators.crossover.sbx``,
 ``pymoo.operators.mutation.pm``), written here on those streams.
 """
@@ -28,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from ..numerics import power
 from . import samplers
 from .samplers import NativeNSGAII, OptunaProposer, _Parents
 
@@ -51,9 +55,9 @@ def sbx(rng: np.random.RandomState, x0: np.ndarray, x1: np.ndarray, low: np.ndar
     span = np.where(cross, span, 1.0)
 
     def betaq(beta):
-        alpha = 2.0 - beta ** -(eta + 1.0)
-        return np.where(u <= 1.0 / alpha, (u * alpha) ** (1.0 / (eta + 1.0)),
-                        (1.0 / np.maximum(2.0 - u * alpha, 1e-300)) ** (1.0 / (eta + 1.0)))
+        alpha = 2.0 - power(beta, -(eta + 1.0))
+        return np.where(u <= 1.0 / alpha, power(u * alpha, 1.0 / (eta + 1.0)),
+                        power(1.0 / np.maximum(2.0 - u * alpha, 1e-300), 1.0 / (eta + 1.0)))
 
     c1 = 0.5 * (y1 + y2 - betaq(1.0 + 2.0 * (y1 - low) / span) * span)
     c2 = 0.5 * (y1 + y2 + betaq(1.0 + 2.0 * (high - y2) / span) * span)
@@ -69,9 +73,9 @@ def polynomial_mutation(rng: np.random.RandomState, x: np.ndarray, low: np.ndarr
     width = np.where(high > low, high - low, 1.0)
     d1, d2 = (x - low) / width, (high - x) / width
     p = 1.0 / (eta + 1.0)
-    lo_side = 2.0 * r + (1.0 - 2.0 * r) * (1.0 - d1) ** (eta + 1.0)
-    hi_side = 2.0 * (1.0 - r) + 2.0 * (r - 0.5) * (1.0 - d2) ** (eta + 1.0)
-    dq = np.where(r < 0.5, lo_side ** p - 1.0, 1.0 - hi_side ** p)
+    lo_side = 2.0 * r + (1.0 - 2.0 * r) * power(1.0 - d1, eta + 1.0)
+    hi_side = 2.0 * (1.0 - r) + 2.0 * (r - 0.5) * power(1.0 - d2, eta + 1.0)
+    dq = np.where(r < 0.5, power(lo_side, p) - 1.0, 1.0 - power(hi_side, p))
     return np.where(do < prob, np.clip(x + dq * width, low, high), x)
 
 

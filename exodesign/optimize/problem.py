@@ -193,7 +193,9 @@ class Problem:
         """Per muscle: (its variable names, its size names, the constraints only it sets): every
         ``sizing.``, ``moment_arm.`` and ``torque.`` constraint depends on one muscle's geometry
         (and the followers that move with it), so a muscle's coordinates taken whole from a parent
-        keep that parent's values of these constraints."""
+        keep that parent's values of these constraints — exactly without fit draws; with them
+        nearly, since which draws each wearer leaves out is chosen over all six muscles together
+        (``tests/optimize/test_design_nsga2.py``)."""
         sp = self.space
         out = []
         for i, m in enumerate(MUSCLE_NAMES):

@@ -14,7 +14,7 @@ ROOT = Path(__file__).resolve().parents[2] / "exodesign"
 #: Floors, lowest first: a module may import modules of its own floor or below. A name matches a
 #: module and everything under it (``gait`` matches ``gait.cycles``).
 FLOORS = (
-    ("errors", "files", "yamlio"),
+    ("errors", "files", "yamlio", "numerics"),
     ("data", "gait", "imu"),                                      # recordings in
     ("anthropometry",),
     ("geometry", "presets", "reference"),

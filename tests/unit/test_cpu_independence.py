@@ -1,0 +1,75 @@
+"""The same numbers on every CPU: the default problem's wearers, objectives and constraints, and the
+search's variation operators, do not depend on which SIMD code numpy dispatches to.
+
+numpy picks AVX2 or AVX-512 implementations at run time, and for exp, log, power, arctan2, … their
+last bit differs. The test computes the same things in two fresh processes — one with every
+dispatch target above numpy's baseline switched off (``NPY_DISABLE_CPU_FEATURES``), one as the
+machine runs — each processing the population from its data files (an empty cache folder), and
+requires them equal bit for bit (exact: nothing in this path is allowed to depend on vector width).
+On an AVX-512 machine this compares AVX-512 with SSE4.2-level code, on an AVX2 one AVX2 with it.
+"""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+SCRIPT = textwrap.dedent("""
+    import sys
+    import numpy as np
+    from exodesign.study import load_study
+    from exodesign.optimize.setup import build_problem
+    from exodesign.optimize.nsga2 import sbx, polynomial_mutation
+    study, folder = load_study(sys.argv[2])
+    problem = build_problem(study, folder)
+    out = {}
+    for g, gd in problem.gaits.items():
+        out[g + "_rates"] = gd.gaitset.rates
+        out[g + "_duration"] = np.asarray(gd.gaitset.duration_s, float)
+    b = problem.space.bounds
+    X = b[:, 0] + (b[:, 1] - b[:, 0]) * np.random.default_rng(7).random((12, len(b)))
+    ev = problem.evaluate(X)
+    out["F"], out["G"], out["rest_length"] = ev.F, ev.G, ev.rest_length
+    rng = np.random.RandomState(3)
+    kids = [polynomial_mutation(rng, sbx(rng, X[i], X[i + 1], b[:, 0], b[:, 1]), b[:, 0], b[:, 1], 0.5)
+            for i in range(11)]
+    out["children"] = np.array(kids)
+    np.savez(sys.argv[1], **out)
+""")
+
+
+def _above_baseline() -> list[str]:
+    from numpy._core import _multiarray_umath as mu
+
+    return [f for f in mu.__cpu_dispatch__ if mu.__cpu_features__.get(f)]
+
+
+def _run(tmp_path, name: str, disable: list[str]) -> dict:
+    from pathlib import Path
+
+    study = Path(__file__).parents[2] / "studies" / "default.yaml"
+    env = {k: v for k, v in os.environ.items() if k != "NPY_DISABLE_CPU_FEATURES"}
+    env["EXODESIGN_CACHE_DIR"] = str(tmp_path / f"cache_{name}")       # process the wearers afresh
+    if disable:
+        env["NPY_DISABLE_CPU_FEATURES"] = " ".join(disable)
+    out = tmp_path / f"{name}.npz"
+    r = subprocess.run([sys.executable, "-c", SCRIPT, str(out), str(study)], env=env, capture_output=True,
+                       text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    with np.load(out) as z:
+        return {k: z[k] for k in z.files}
+
+
+def test_default_problem_and_operators_do_not_depend_on_simd_dispatch(tmp_path):
+    disable = _above_baseline()
+    if not disable:
+        pytest.skip("numpy dispatches to nothing above its baseline on this CPU")
+    native = _run(tmp_path, "native", [])
+    baseline = _run(tmp_path, "baseline", disable)
+    assert native.keys() == baseline.keys()
+    differ = {k: int((native[k] != baseline[k]).sum()) for k in native if not np.array_equal(native[k], baseline[k])}
+    assert not differ, f"values that change with {' '.join(disable)} switched off: {differ}"
