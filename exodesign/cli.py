@@ -542,8 +542,9 @@ def optimize(study_file, out, resume, overwrite, seed, trials, storage_url, work
             _fail(f"{run_dir}: the run stopped: cannot write ({_io_why(e)}); every generation stored before is "
                   f"kept — fix it, then `{resume_cmd}`")
         try:
-            report_run(run_dir, study, problem, result.study, study_path=study_file, seed=seed_used,
-                       storage_url=result.storage_url, command=cmd, status="completed", make_figures=not no_figures)
+            meta = report_run(run_dir, study, problem, result.study, study_path=study_file, seed=seed_used,
+                              storage_url=result.storage_url, command=cmd, status="completed",
+                              make_figures=not no_figures)
         except KeyboardInterrupt:
             click.echo(f"interrupted while writing the results: every trial is stored in {run_dir}; write them "
                        f"with `exodesign report {shlex.quote(str(run_dir))}`", err=True)
@@ -556,6 +557,8 @@ def optimize(study_file, out, resume, overwrite, seed, trials, storage_url, work
             _remove_unused_run_dir(run_dir, created)
         _fail(str(e))
     click.echo(f"{result.n_trials} trials, {result.n_feasible} feasible; wrote {run_dir}")
+    if result.n_feasible and (meta.get("convergence") or {}).get("sentence"):
+        click.echo(f"convergence: {meta['convergence']['sentence']}")
     if result.n_feasible == 0:
         click.echo("error: no feasible design; the report lists the least-infeasible ones", err=True)
         sys.exit(EXIT_INFEASIBLE)

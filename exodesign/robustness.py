@@ -237,7 +237,7 @@ def draw_path_lengths(batch: DesignBatch, draws: FitDraws, points: PointMap, pre
     B, D = batch.n_designs, draws.n_draws
     displaced = displace(batch, draws, points)
     S = sum(g.n_subjects for g in prepared_gaits)
-    out = tuple(np.empty((B, D, S, 6)) for _ in range(3))
+    out = (np.empty((B, D, S, 6)), np.empty((B, D, S, 6)), np.empty((B, D, S, 6)))
     rows_per_chunk = max(1, chunk // max(1, D)) * D
     for start in range(0, B * D, rows_per_chunk):
         stop = min(B * D, start + rows_per_chunk)

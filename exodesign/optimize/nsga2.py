@@ -115,8 +115,8 @@ class DesignNSGAII(NativeNSGAII):
         self.n_params = max(1, len(names) + len(self.cat_names))
 
     def _violation(self, rec, names: tuple) -> float:
-        c = rec.constraints
-        return sum(max(0.0, c[n]) / self.scales.get(n, 1.0) for n in names if n in c)
+        c, scales = rec.constraints, self.scales or {}
+        return sum(max(0.0, c[n]) / scales.get(n, 1.0) for n in names if n in c)
 
     def _tournament(self, P: _Parents) -> tuple[int, int]:
         rng, D, n = self.rng, P.dom, P.n

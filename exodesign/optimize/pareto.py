@@ -384,3 +384,41 @@ def near_bound(G_row, constraint_names, rest_length, min_moment_arm: float, tol:
     G_row = np.asarray(G_row, dtype=np.float64)
     scale = constraint_scale(constraint_names, rest_length, min_moment_arm)
     return [c for c, g, s in zip(constraint_names, G_row, scale) if not (g < -tol * s)]
+
+
+def hypervolume_history(table, objective_names, block: int | None = None):
+    """Hypervolume of the feasible front after each generation (DataFrame, one row per generation).
+
+    Columns: ``generation``, ``n_trials`` (complete trials up to it), ``n_feasible``, ``n_front``
+    (non-dominated feasible trials in ``objective_names``), ``hypervolume`` (stored, minimised
+    form, up to :func:`pareto.reference_point`; units the product of the objectives'). Without a
+    ``generation`` column the trials are taken in blocks of ``block`` trial numbers (default: 100
+    blocks over the run).
+    """
+    cols = ["generation", "n_trials", "n_feasible", "n_front", "hypervolume"]
+    if not len(table):
+        return pd.DataFrame(columns=cols)
+    objs = tuple(objective_names)
+    ref = reference_point(objs)
+    number = table["number"].to_numpy()
+    if "generation" in table and table["generation"].notna().any():
+        gen = table["generation"].astype("Float64").fillna(-1).to_numpy(dtype=np.float64).astype(int)
+    else:
+        step = block or max(1, int(np.ceil((number.max() + 1) / 100)))
+        gen = number // step
+    feasible = table["feasible"].to_numpy(dtype=bool)
+    F = objective_matrix(table, objs)
+    front = np.zeros((0, len(objs)))
+    rows, n_trials, n_feasible = [], 0, 0
+    for g in np.unique(gen):
+        now = gen == g
+        n_trials += int(now.sum())
+        new = F[now & feasible]
+        new = new[np.isfinite(new).all(axis=1)]
+        n_feasible += len(new)
+        if len(new):
+            front = np.vstack([front, new])
+            front = front[pareto_mask(front)]
+        rows.append({"generation": int(g), "n_trials": n_trials, "n_feasible": n_feasible, "n_front": len(front),
+                     "hypervolume": hypervolume(front, ref) if len(front) else 0.0})
+    return pd.DataFrame(rows, columns=cols)

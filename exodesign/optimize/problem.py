@@ -49,7 +49,7 @@ from ..geometry import MUSCLE_NAMES
 from ..kinematics import PreparedGait, peaks, prepare_gait, torque_capacity
 from ..pneumatics import pneumatic_summary, table_options
 from ..robustness import FitDraws, draw_fit_errors, draw_path_lengths, fit_shares, point_map
-from ..sizing import DrawLengths, SizingLimits, draws_left_out, size_closed_form, size_cvxpy, size_robust
+from ..sizing import DrawLengths, Sizing, SizingLimits, draws_left_out, size_closed_form, size_cvxpy, size_robust
 from ..study import ACTION_MUSCLE, ASSIST_OBJECTIVES, Study
 
 if TYPE_CHECKING:
@@ -331,9 +331,9 @@ class Problem:
         limits = SizingLimits.make(k_size, s_size, ds.rest_length_m[0],
                                    ds.rest_length_m[1], ds.tendon_length_m[0], ds.tendon_length_m[1])
         drawn = None
+        sz: Sizing
         if self.fit_draws is not None:
             drawn = draw_path_lengths(batch, self.fit_draws, self.points, [self.gaits[g].prepared for g in order])
-        if drawn is not None:
             rob = self.study.robustness
             assert rob is not None  # the fit draws come from the robustness block
             sz = size_robust(Lmax, Lmin, limits, DrawLengths(

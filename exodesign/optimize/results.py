@@ -354,7 +354,7 @@ def run_convergence(study, problem, table, both) -> dict | None:
     the last generations, ``converged``, ``first_feasible_generation`` (None: no feasible trial) and
     ``generations``; None for a one-objective study."""
     from .fronts import convergence, load_reference_front
-    from .views import hypervolume_history
+    from .pareto import hypervolume_history
 
     if len(both.objectives) < 2 or not len(table):
         return None

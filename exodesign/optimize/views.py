@@ -5,7 +5,6 @@
 * :func:`design_views` — per design: stick-figure frames over the walking and running mean cycle
   at the population's mean height, the mean (and 10–90 % band) length-change and velocity curves
   with the McKibben limits, the per-wearer fit and the per-muscle margins;
-* :func:`hypervolume_history` — the hypervolume of the feasible front after each generation;
 * :func:`run_views` — both for a run: the ``both`` Pareto set plus the recommended design.
 
 SI units throughout (m, m/s, rad, length changes as fractions of rest length); the page converts
@@ -226,51 +225,11 @@ def design_views(problem, designs: dict, *, height_ranges: dict | None = None, n
 
 
 # ---- convergence ----------------------------------------------------------------------------------
-def hypervolume_history(table, objective_names, block: int | None = None):
-    """Hypervolume of the feasible front after each generation (DataFrame, one row per generation).
-
-    Columns: ``generation``, ``n_trials`` (complete trials up to it), ``n_feasible``, ``n_front``
-    (non-dominated feasible trials in ``objective_names``), ``hypervolume`` (stored, minimised
-    form, up to :func:`pareto.reference_point`; units the product of the objectives'). Without a
-    ``generation`` column the trials are taken in blocks of ``block`` trial numbers (default: 100
-    blocks over the run).
-    """
-    import pandas as pd
-
-    cols = ["generation", "n_trials", "n_feasible", "n_front", "hypervolume"]
-    if not len(table):
-        return pd.DataFrame(columns=cols)
-    objs = tuple(objective_names)
-    ref = P.reference_point(objs)
-    number = table["number"].to_numpy()
-    if "generation" in table and table["generation"].notna().any():
-        gen = table["generation"].astype("Float64").fillna(-1).to_numpy(dtype=np.float64).astype(int)
-    else:
-        step = block or max(1, int(np.ceil((number.max() + 1) / 100)))
-        gen = number // step
-    feasible = table["feasible"].to_numpy(dtype=bool)
-    F = P.objective_matrix(table, objs)
-    front = np.zeros((0, len(objs)))
-    rows, n_trials, n_feasible = [], 0, 0
-    for g in np.unique(gen):
-        now = gen == g
-        n_trials += int(now.sum())
-        new = F[now & feasible]
-        new = new[np.isfinite(new).all(axis=1)]
-        n_feasible += len(new)
-        if len(new):
-            front = np.vstack([front, new])
-            front = front[P.pareto_mask(front)]
-        rows.append({"generation": int(g), "n_trials": n_trials, "n_feasible": n_feasible, "n_front": len(front),
-                     "hypervolume": P.hypervolume(front, ref) if len(front) else 0.0})
-    return pd.DataFrame(rows, columns=cols)
-
-
 def run_views(analysis) -> dict:
     """The views of a run (:class:`results.RunAnalysis`): :func:`design_views` of the ``both`` Pareto
     set (keys: trial numbers) and of the recommended design (key ``"recommended"``, its size's
     height range), or of the least-infeasible trials when nothing is feasible; plus ``set`` (which
-    designs), ``recommended_trial`` and ``hypervolume_history`` {set name: :func:`hypervolume_history`
+    designs), ``recommended_trial`` and ``hypervolume_history`` {set name: :func:`pareto.hypervolume_history`
     over the set's objectives}."""
     a = analysis
     both = a.sets["both"]
@@ -285,5 +244,5 @@ def run_views(analysis) -> dict:
     v = design_views(a.problem, designs, height_ranges=ranges)
     v["set"] = set_name
     v["recommended_trial"] = None if a.recommended is None else int(a.recommended["trial"])
-    v["hypervolume_history"] = {name: hypervolume_history(a.table, s.objectives) for name, s in a.sets.items()}
+    v["hypervolume_history"] = {name: P.hypervolume_history(a.table, s.objectives) for name, s in a.sets.items()}
     return v

@@ -121,7 +121,7 @@ def front_zoomed(table, objectives, front, knee_number=None, title: str = ""):
 
 
 def convergence(histories: dict, units: dict | None = None, title: str = ""):
-    """Hypervolume of the feasible front per generation (``optimize.views.hypervolume_history``),
+    """Hypervolume of the feasible front per generation (``optimize.pareto.hypervolume_history``),
     one panel per Pareto set, with the number of front designs on a second axis."""
     names = [k for k, h in histories.items() if len(h)]
     fig, axes = plt.subplots(max(len(names), 1), 1, figsize=(6.4, 2.4 * max(len(names), 1) + 0.6), sharex=True,

@@ -23,7 +23,7 @@ from ..optimize import pareto as P
 from ..optimize.results import REPRODUCTION_TOL, design_file_name, design_limits
 from ..optimize.run_folder import is_run_design_file, is_run_figure_file, write_resolved_study
 from ..optimize.storage import SEED_DERIVATION, stored_url
-from ..optimize.views import hypervolume_history
+from ..optimize.pareto import hypervolume_history
 from .html_report import write_report_html
 from .markdown import fmt_mm, fmt_num, fmt_pct, md_table, objective_header, objective_text, save_fig
 from .output import package_versions

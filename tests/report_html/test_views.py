@@ -11,7 +11,8 @@ from exodesign.actuators import get_size
 from exodesign.geometry import Design
 from exodesign.kinematics import design_tendon_lengths
 from exodesign.optimize import pareto as P
-from exodesign.optimize.views import design_views, hypervolume_history, split_path, stick_pose
+from exodesign.optimize.pareto import hypervolume_history
+from exodesign.optimize.views import design_views, split_path, stick_pose
 
 
 @pytest.fixture(scope="module")

@@ -33,7 +33,7 @@ def _case(seed: int = 7):
     stroke; D draws = nominal + a shift of ±6 mm common to the draw + 3 mm of noise on each
     extreme and on standing; McKibben limits of the catalogue sizes (κ 0.25, s 0.03–0.05), margins
     of 0–3 points (so that the draws, the nominal fit or both bind) and packaging bounds drawn so
-    that some muscles are infeasible."""
+    that some muscles are infeasible, by a lower or by an upper bound."""
     rng = np.random.default_rng(seed)
     base = rng.uniform(0.33, 0.45, (B, 1, 6)) * (1.0 + rng.uniform(-0.05, 0.05, (B, S, 1)))
     up, down = rng.uniform(0.005, 0.03, (B, S, 6)), rng.uniform(0.01, 0.04, (B, S, 6))
@@ -46,9 +46,14 @@ def _case(seed: int = 7):
     d0 = L0[:, None] + shift + noise()
     kd = np.full((B, 6), 0.25)
     sd = rng.choice([0.03, 0.04, 0.05], (B, 6))
+    # a third of the muscles must be longer than their paths allow with a short tendon: the upper
+    # bounds (tendon ≥ t_min nominally, ≥ 0 in the draws) decide there
+    long = rng.random((B, 6)) < 1 / 3
+    l0_min = np.where(long, Lmin.min(axis=1) * rng.uniform(1.28, 1.36, (B, 6)), rng.uniform(0.05, 0.15, (B, 6)))
+    l0_max = np.where(long, 0.6, rng.uniform(0.15, 0.40, (B, 6)))
+    t_min = np.where(rng.random((B, 6)) < 0.5, 0.0, rng.uniform(0.0, 0.05, (B, 6)))
     lim = SizingLimits.make(kd - rng.choice([0.0, 0.01, 0.03], (B, 6)), sd - rng.choice([0.0, 0.01, 0.025], (B, 6)),
-                            rng.uniform(0.05, 0.15, (B, 6)), rng.uniform(0.15, 0.40, (B, 6)),
-                            rng.uniform(0.0, 0.05, (B, 6)), rng.uniform(0.12, 0.40, (B, 6)))
+                            l0_min, l0_max, t_min, rng.uniform(0.12, 0.40, (B, 6)))
     return dict(Lmax=Lmax, Lmin=Lmin, L0=L0, dmax=dmax, dmin=dmin, d0=d0, kd=kd, sd=sd, lim=lim)
 
 
