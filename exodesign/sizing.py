@@ -467,7 +467,7 @@ def _size_tendon_robust(Lmax, Lmin, limits, draws, kept, tendon) -> dict:
     binding = np.array(list(lower))[parts.argmax(axis=0)]
     upper = np.minimum(limits.rest_length_max,
                        np.min([(c - t_lo) / (1.0 - k) for c, k in lo], axis=0).min(axis=1))
-    violation = np.maximum(l0 - upper, (t_lo - t_max).max(axis=1))
+    violation = np.maximum(l0 - upper, np.broadcast_to(t_lo - t_max, (shape[0], 1, shape[2]))[:, 0, :])
     tend = np.maximum.reduce([np.broadcast_to(t_lo, Lmax.shape)] + [a - (1.0 + s) * l0[:, None, :] for a, s in hi])
     return dict(rest_length=l0, tendon_length=np.broadcast_to(tend, shape).copy(),
                 violation=violation, binding=binding)
