@@ -482,7 +482,9 @@ def _keep_draws(dA, dC, kd, sd, n_drop: int, top: int = 64) -> np.ndarray:
     leaves out, per design, the draw whose removal lowers Σ_m (max A'_m + max C'_m)/(κ_m + s_m) most,
     among wearers with draws still to leave out; it stops when no removal lowers it. The rule looks
     at each term's ``top`` largest draws. Any choice with ≤ ``n_drop`` per wearer keeps ``share`` of
-    the draws, so the LP's feasibility implies ``robust.fit`` whatever the rule leaves out.
+    the draws, so the LP's feasibility implies ``robust.fit`` whatever the rule leaves out. Where
+    wearers tie exactly on a maximum, removing one lowers nothing and none is removed (sized as
+    for ``share: 1`` there: safe, not the least rest length).
     """
     B, D, S, M = dA.shape
     kept = np.ones((B, D, S), dtype=bool)

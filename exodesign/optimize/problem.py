@@ -5,7 +5,8 @@ For B attachment geometries (design vectors X [B, n_var] and catalogue sizes [B,
 1. path-length extremes and peak velocities of every muscle over every subject's cycle, per gait
    (fused kernel, :func:`exodesign.kinematics.peaks`);
 2. rest and tendon lengths sized optimally over all subjects of all gaits together
-   (:func:`exodesign.sizing.size_closed_form`; the LP of ``docs/optimize.md``);
+   (:func:`exodesign.sizing.size_closed_form`; with fit draws every wearer's draws as scenarios,
+   :func:`exodesign.sizing.size_robust`; the LP of ``docs/optimize.md``);
 3. the torque each required action can give over its phase window with those lengths at the
    size's maximum pressure (:func:`exodesign.kinematics.torque_capacity`);
 4. objectives F [B, n_obj] (minimised) and named constraints G [B, n_con] (≤ 0 feasible).
@@ -16,8 +17,9 @@ negative, min over requirements and subjects of capacity/required − 1.
 Constraints: ``sizing.<muscle>`` [m] (the LP's empty-interval width), ``moment_arm.<muscle>``
 [m] (min_moment_arm − the smallest moment arm in the muscle's own sense),
 ``torque.<action>.<gait>`` [-] (1 − capacity/required, worst subject), and with a ``robustness``
-block ``robust.fit`` [-] (the required share of fit draws − the share the least-served wearer
-fits in, :mod:`exodesign.robustness`).
+block ``robust.fit`` [points] (by how much the least-served wearer misses the required share of
+fit draws, :meth:`exodesign.robustness.FitShares.deficit_points`; the draws are sized for by
+:func:`exodesign.sizing.size_robust`, so it holds wherever every ``sizing.`` does).
 
 With an ``assistance`` block (the moments asked of the exoskeleton, :mod:`exodesign.assistance`)
 the fused pneumatic pass (:func:`exodesign.pneumatics.pneumatic_summary`) runs on every assisted
@@ -32,8 +34,8 @@ share of asked samples no muscle can deliver; when ``max_pressure``), ``assist.r
 valve's conductance − 1).
 
 Margins (``study.margins``): the LP sizes every muscle to its limit minus the margin, and every
-torque requirement is multiplied by the safety factor; the fit draws are checked against the
-McKibben limits themselves.
+torque requirement is multiplied by the safety factor; the fit draws are sized for and checked
+against the McKibben limits themselves.
 """
 from __future__ import annotations
 

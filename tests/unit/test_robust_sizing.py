@@ -11,7 +11,6 @@ Checked by oracles and invariants, not by stored numbers:
 """
 from __future__ import annotations
 
-from dataclasses import replace
 from fractions import Fraction
 from pathlib import Path
 
@@ -46,14 +45,18 @@ def _case(seed: int = 7):
     d0 = L0[:, None] + shift + noise()
     kd = np.full((B, 6), 0.25)
     sd = rng.choice([0.03, 0.04, 0.05], (B, 6))
-    # a third of the muscles must be longer than their paths allow with a short tendon: the upper
-    # bounds (tendon ≥ t_min nominally, ≥ 0 in the draws) decide there
-    long = rng.random((B, 6)) < 1 / 3
-    l0_min = np.where(long, Lmin.min(axis=1) * rng.uniform(1.28, 1.36, (B, 6)), rng.uniform(0.05, 0.15, (B, 6)))
-    l0_max = np.where(long, 0.6, rng.uniform(0.15, 0.40, (B, 6)))
+    kn, sn = kd - rng.choice([0.0, 0.01, 0.03], (B, 6)), sd - rng.choice([0.0, 0.01, 0.025], (B, 6))
     t_min = np.where(rng.random((B, 6)) < 0.5, 0.0, rng.uniform(0.0, 0.05, (B, 6)))
-    lim = SizingLimits.make(kd - rng.choice([0.0, 0.01, 0.03], (B, 6)), sd - rng.choice([0.0, 0.01, 0.025], (B, 6)),
-                            l0_min, l0_max, t_min, rng.uniform(0.12, 0.40, (B, 6)))
+    # a third of the muscles get a rest-length minimum within −3…+1 % of the longest muscle whose
+    # nominal fit contracts ≤ κ with the tendon at t_min (tendons per wearer, or set standing):
+    # there the upper bounds (tendon ≥ t_min nominally, ≥ 0 in the draws, a few mm lower) decide
+    per_wearer = ((Lmin - t_min[:, None]) / (1 - kn[:, None])).min(axis=1)
+    standing = ((L0 - t_min[:, None]).min(axis=1) - (L0 - Lmin).max(axis=1)) / (1 - kn)
+    longest = np.where(rng.random((B, 6)) < 0.5, per_wearer, standing)
+    long = rng.random((B, 6)) < 1 / 3
+    l0_min = np.where(long, longest * rng.uniform(0.97, 1.01, (B, 6)), rng.uniform(0.05, 0.15, (B, 6)))
+    l0_max = np.where(long, 0.6, rng.uniform(0.15, 0.40, (B, 6)))
+    lim = SizingLimits.make(kn, sn, l0_min, l0_max, t_min, rng.uniform(0.12, 0.40, (B, 6)))
     return dict(Lmax=Lmax, Lmin=Lmin, L0=L0, dmax=dmax, dmin=dmin, d0=d0, kd=kd, sd=sd, lim=lim)
 
 
@@ -146,8 +149,8 @@ def test_closed_form_equals_the_lp_on_the_kept_scenarios(case, tendon, mode, n_d
     excess = _scenario_excess(case, tendon, mode, r)
     assert np.all(excess[feasible] <= TOL), excess[feasible].max()
     if tendon == "standing":          # the nominal tendons are those of ε0
-        np.testing.assert_allclose(r.tendon_length, case["L0"] - (r.rest_length * (1 + r.standing_length_change))[:, None],
-                                   rtol=0, atol=1e-15)
+        want = case["L0"] - (r.rest_length * (1 + r.standing_length_change))[:, None]
+        np.testing.assert_allclose(r.tendon_length, want, rtol=0, atol=1e-15)
     if tendon == "shared":
         assert np.all(r.tendon_length == r.tendon_length[:, :1])
 
@@ -202,20 +205,19 @@ def test_draws_equal_to_the_nominal_fit_change_nothing(case, tendon, mode, n_dro
         np.testing.assert_array_equal(r.violation, ref.violation)
 
 
-@pytest.mark.xfail(strict=True, raises=np.exceptions.AxisError,
-                   reason="package bug: _size_tendon_robust takes .max(axis=1) of (t_lo − t_max), which is 1-D "
-                          "for SizingLimits per muscle [6] (sizing.py, violation line)")
-@pytest.mark.parametrize("tendon", ["per_subject", "shared"])
-def test_limits_per_muscle_are_accepted(case, tendon):
-    """SizingLimits may be per muscle [6] (its docstring): the robust sizing must then equal the one
-    with the same limits broadcast to [B, 6]."""
+@pytest.mark.parametrize("tendon, mode", MODES, ids=MODE_IDS)
+def test_limits_per_muscle_are_accepted(case, tendon, mode):
+    """SizingLimits may be per muscle [6] (its docstring): the robust sizing then equals the one with
+    the same limits broadcast to [B, 6]. (per_subject/shared raised an AxisError here until
+    6c1a846: ``(t_lo − t_max).max(axis=1)`` of a 1-D array.)"""
     c = case
     per_muscle = SizingLimits.make(0.22, 0.015, 0.05, 0.6, 0.0, 0.4)
     per_design = SizingLimits.make(np.full((B, 6), 0.22), 0.015, 0.05, 0.6, 0.0, 0.4)
-    draws = DrawLengths(c["dmax"], c["dmin"], c["d0"], c["kd"], c["sd"], tendon_mode="keep", n_drop=2)
-    want = size_robust(c["Lmax"], c["Lmin"], per_design, draws, tendon=tendon)
-    got = size_robust(c["Lmax"], c["Lmin"], per_muscle, draws, tendon=tendon)
-    np.testing.assert_array_equal(got.rest_length, want.rest_length)
+    draws = DrawLengths(c["dmax"], c["dmin"], c["d0"], c["kd"], c["sd"], tendon_mode=mode, n_drop=2)
+    want = size_robust(c["Lmax"], c["Lmin"], per_design, draws, tendon=tendon, path_length_standing=c["L0"])
+    got = size_robust(c["Lmax"], c["Lmin"], per_muscle, draws, tendon=tendon, path_length_standing=c["L0"])
+    for f in ("rest_length", "tendon_length", "violation", "kept"):
+        np.testing.assert_array_equal(getattr(got, f), getattr(want, f), err_msg=f)
 
 
 # ---- the real default study -----------------------------------------------------------------------
@@ -270,24 +272,27 @@ def test_default_study_kept_draws_fit_and_deficit_matches_share(default_study):
     par = problem.size_parameters(problem.space.sizes_of(None, len(X)))
     k, s = problem.sizing_limits(par)
     ds = problem.study.design_space
-    limits = SizingLimits.make(k, s, ds.rest_length_m[0], ds.rest_length_m[1], ds.tendon_length_m[0], ds.tendon_length_m[1])
+    limits = SizingLimits.make(k, s, *ds.rest_length_m, *ds.tendon_length_m)
     drawn = draw_path_lengths(batch, problem.fit_draws, problem.points, prepared)
     n_drop = draws_left_out(rob.share, problem.fit_draws.n_draws)
-    r = size_robust(Lmax, Lmin, limits, DrawLengths(*drawn, max_contraction=par["max_contraction"],
-                                                    max_stretch=par["max_stretch"], tendon_mode=problem.fit_tendon_mode,
-                                                    n_drop=n_drop), tendon=ds.tendon, path_length_standing=L0)
+    mode = problem.fit_tendon_mode
+    draws = DrawLengths(*drawn, max_contraction=par["max_contraction"], max_stretch=par["max_stretch"],
+                        tendon_mode=mode, n_drop=n_drop)
+    r = size_robust(Lmax, Lmin, limits, draws, tendon=ds.tendon, path_length_standing=L0)
     np.testing.assert_array_equal(r.rest_length, ev.rest_length)
     assert ((~r.kept).sum(axis=1) <= n_drop).all()
-    kw = dict(max_contraction=par["max_contraction"], max_stretch=par["max_stretch"], tendon_mode=problem.fit_tendon_mode,
+    kw = dict(max_contraction=par["max_contraction"], max_stretch=par["max_stretch"], tendon_mode=mode,
               tendon_length=r.tendon_length, standing_length_change=r.standing_length_change, lengths=drawn)
-    fs = fit_shares(batch, problem.fit_draws, problem.points, prepared, rest_length=r.rest_length, **kw)
+    shares = lambda rest: fit_shares(batch, problem.fit_draws, problem.points, prepared,  # noqa: E731
+                                     rest_length=rest, **kw)
+    fs = shares(r.rest_length)
     sized = r.feasible.all(axis=1)
     assert sized.sum() >= 2
     assert np.all(fs.within[sized] | ~r.kept[sized])
     np.testing.assert_array_equal(fs.share, fs.within.mean(axis=1))
     seen = set()
     for stretch in np.linspace(0.0, 0.03, 7):
-        f = fit_shares(batch, problem.fit_draws, problem.points, prepared, rest_length=r.rest_length * (1 + stretch), **kw)
+        f = shares(r.rest_length * (1 + stretch))
         np.testing.assert_array_equal(f.deficit_points(rob.share) <= 0, f.min_share >= rob.share)
         seen |= set(np.round(f.min_share, 6))
     assert len(seen) >= 5, f"the shares must spread to test the equivalence: {sorted(seen)}"
