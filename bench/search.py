@@ -164,11 +164,11 @@ def compare(args) -> dict:
                         "trials": front["trials"] if front else None, "digest_checked": problem_digest is not None}
         operators = getattr(study.optimizer, "operators", "optuna (no optimizer.operators)")
         for seed in args.seeds:
-            runs = [("exodesign", lambda: run_ours(study, problem, seed, args.trials))]
-            if args.pymoo:
-                runs.append(("pymoo", lambda: run_pymoo(problem, seed, args.trials, study.optimizer.population_size)))
-            for optimizer, run in runs:
-                table, info = run()
+            for optimizer in ["exodesign"] + (["pymoo"] if args.pymoo else []):
+                if optimizer == "exodesign":
+                    table, info = run_ours(study, problem, seed, args.trials)
+                else:
+                    table, info = run_pymoo(problem, seed, args.trials, study.optimizer.population_size)
                 row = {"study": name, "optimizer": optimizer, "seed": seed,
                        "operators": operators if optimizer == "exodesign" else "pymoo NSGA2 defaults"}
                 row.update(metrics(table, info["n_trials"], info["first_gen"], study, ref_hv, info["wall_s"]))

@@ -33,6 +33,8 @@ from .optuna_private import study_id
 from .storage import SharedStore, StorageError, is_evaluated_trial, shown_url
 
 RUN_FORMAT = "exodesign-run/1"
+#: User attr of a trial: each muscle's part of each objective [6][n_obj] (Problem.muscle_objectives).
+MUSCLE_PARTS_ATTR = "muscle_objectives"
 
 
 # ---- small pieces ----------------------------------------------------------------------------
@@ -65,8 +67,9 @@ class Space:
     n_obj: int
     operators: str = "optuna"  # optimizer.operators: "exodesign" (DesignNSGAII) or "optuna" (NativeNSGAII)
     scales: dict | None = None # constraint name → its violation scale (Problem.violation_scales)
-    blocks: tuple = ()         # (variable names, size names, constraint names) of each muscle (Problem.muscle_blocks)
+    blocks: tuple = ()         # (variable names, size names, constraint names, muscles) per muscle (Problem.muscle_blocks)
     base: dict | None = None   # the base design's params (variables and sizes)
+    aggregates: tuple | None = None   # per objective "max" | "sum" of its muscles' parts (Problem.objective_aggregates)
 
 
 def search_space(problem, operators: str = "exodesign") -> Space:
@@ -87,7 +90,8 @@ def search_space(problem, operators: str = "exodesign") -> Space:
                      for n, (i, c) in zip(space.size_names, space.size_choices)})
     return Space(variables, sizes, dists, list(problem.constraint_names), len(problem.objective_names),
                  operators=operators, scales=getattr(problem, "violation_scales", None),
-                 blocks=problem.muscle_blocks() if hasattr(problem, "muscle_blocks") else (), base=base)
+                 blocks=problem.muscle_blocks() if hasattr(problem, "muscle_blocks") else (), base=base,
+                 aggregates=getattr(problem, "objective_aggregates", None))
 
 
 def space_signature(problem) -> dict:
@@ -201,11 +205,14 @@ def evaluate_outcomes(problem, X, S, generation, constraint_names, n_obj, extra_
     not finite → FAIL), "constraints": [(name, g)], "attrs": user attrs, "feasible": bool}``.
 
     User attrs: ``generation`` (the runner's, 0-based over the study; it also marks a trial as
-    evaluated by exodesign), ``extra_attrs`` (the workers' ``worker``), ``fail_reason`` on FAIL.
+    evaluated by exodesign), ``extra_attrs`` (the workers' ``worker``), ``fail_reason`` on FAIL,
+    ``muscle_objectives`` (:meth:`Problem.muscle_objectives`, [6][n_obj], where the objectives have
+    per-muscle parts: what the search recombines muscles by).
     Feasibility and the total violation follow from the named constraints (the trials table
     derives them); rest lengths from the design (the report re-evaluates it)."""
     B = len(X)
     ev = problem.evaluate(X, S)
+    parts = problem.muscle_objectives(ev) if hasattr(problem, "muscle_objectives") else None
     F = np.asarray(ev.F, dtype=float).reshape(B, n_obj)
     G = np.asarray(ev.G, dtype=float).reshape(B, len(constraint_names))
     G = np.where(np.isnan(G), np.inf, G)                 # an undefined constraint is violated
@@ -218,6 +225,8 @@ def evaluate_outcomes(problem, X, S, generation, constraint_names, n_obj, extra_
         attrs.update(extra_attrs or {})
         if not finite[i]:
             attrs["fail_reason"] = "objective not finite"
+        elif parts is not None:
+            attrs[MUSCLE_PARTS_ATTR] = parts[i].tolist()
         out.append({"values": Fl[i] if finite[i] else None, "constraints": list(zip(constraint_names, Gl[i])),
                     "attrs": attrs, "feasible": bool(feasible[i])})
     return out

@@ -17,6 +17,13 @@ to change:
   parents' coordinates by simulated binary crossover (SBX, Deb & Agrawal 1995, η_c); then every
   coordinate is mutated with probability 1/n by the bounded polynomial mutation (Deb & Goyal
   1996, η_m). Sizes go with their muscle and are resampled with the same probability.
+* **Recombination by muscle** — where every objective is a peak over the muscles (the peak
+  velocities) but one that is their sum (the volume) (``Problem.objective_aggregates``), each
+  trial stores its muscles' parts (``muscle_objectives``); half of the children are then made
+  muscle by muscle from the archive of non-dominated muscles seen so far: bounds τ on the peak
+  objectives (a feasible parent's values, or a point drawn in the box of theirs) and, for each
+  muscle, the archived one of least volume within them — the ε-constraint optimum over the
+  archived muscles, since the parts add up exactly (up to the fit draws' coupling) — then mutated.
 
 Every random number comes from the sampler's ``RandomState`` streams, in a fixed order, and the
 powers go through the C library (:func:`exodesign.numerics.power`, not numpy's SIMD ones): the
@@ -33,6 +40,7 @@ import numpy as np
 
 from ..numerics import power
 from . import samplers
+from .loop import MUSCLE_PARTS_ATTR
 from .samplers import NativeNSGAII, OptunaProposer, _Parents
 
 __all__ = ["DesignNSGAII", "make_proposer", "sbx", "polynomial_mutation"]
@@ -90,6 +98,12 @@ class DesignNSGAII(NativeNSGAII):
     crossover_prob : share of children made by crossover (the rest: a copy of one parent, mutated)
     """
 
+    #: SBX's share of crossed coordinates; coordinates mutated per child (mutation_rate / n each)
+    sbx_prob_var: float = 0.5
+    mutation_rate: float = 1.0
+    #: share of children made muscle by muscle from the archives of muscles (:meth:`_recombined`)
+    recombine_share: float = 0.5
+
     def __init__(self, population_size: int, seed, space, crossover_prob: float = 0.9,
                  eta_crossover: float = ETA_CROSSOVER, eta_mutation: float = ETA_MUTATION):
         self.scales = dict(space.scales or {})
@@ -101,18 +115,93 @@ class DesignNSGAII(NativeNSGAII):
         self.step = [t[3] for t in self.num]
         self.base = dict(space.base or {})
         self.blocks = []                      # (num indices, cat indices, constraint names)
+        self.block_muscles: list[tuple] = []  # the muscles each block moves
         placed: set[str] = set()
-        for var, sizes, cons in space.blocks:
+        for var, sizes, cons, muscles in space.blocks:
             num = [names.index(v) for v in var if v in names]
             cat = [self.cat_names.index(c) for c in sizes if c in self.cat_names]
             self.blocks.append((np.array(num, dtype=int), cat, tuple(cons)))
+            self.block_muscles.append(tuple(muscles))
             placed.update(var)
             placed.update(sizes)
         loose = [k for k, n in enumerate(names) if n not in placed]
         loose_cat = [k for k, n in enumerate(self.cat_names) if n not in placed]
+        agg = space.aggregates
+        # recombination needs every coordinate in a muscle's block and objectives that are peaks
+        # over the muscles, but one that is a sum
+        self.aggregates = agg if (agg is not None and not loose and not loose_cat and agg.count("sum") == 1
+                                  and "max" in agg) else None
         if loose or loose_cat:
             self.blocks.append((np.array(loose, dtype=int), loose_cat, ()))
         self.n_params = max(1, len(names) + len(self.cat_names))
+        self.parts: dict[int, np.ndarray] = {}   # trial number → its muscles' objective parts [6, n_obj]
+
+    # -- history: the muscles' objective parts ----------------------------------------------------
+    def add(self, trials) -> None:
+        start = len(self.history)
+        super().add(trials)
+        for k, t in enumerate(trials):
+            p = t.user_attrs.get(MUSCLE_PARTS_ATTR)
+            if p is not None:
+                self.parts[start + k] = np.asarray(p, dtype=np.float64)
+
+    def tell(self, batch, j: int, outcome: dict, when=None) -> None:
+        super().tell(batch, j, outcome, when)
+        p = outcome["attrs"].get(MUSCLE_PARTS_ATTR)
+        if p is not None:
+            self.parts[batch.handles[j].number] = np.asarray(p, dtype=np.float64)
+
+    def _archives(self) -> list | None:
+        """Per block: (trial numbers [n], objective parts [n, n_obj]) of the non-dominated muscles
+        seen so far that keep their own constraints; None when a block has none."""
+        import moocore
+
+        recs = [r for r in self.history if r.complete and r.number in self.parts]
+        if not recs:
+            return None
+        parts = np.stack([self.parts[r.number] for r in recs])                # [n, 6, n_obj]
+        is_max = np.array([a == "max" for a in self.aggregates or ()])
+        out = []
+        for (num, cat, cons), muscles in zip(self.blocks, self.block_muscles):
+            keep = np.array([self._violation(r, cons) <= 0.0 for r in recs])
+            if not keep.any():
+                return None
+            sub = parts[keep][:, list(muscles), :]
+            m = np.where(is_max, sub.max(axis=1), sub.sum(axis=1))             # [n_keep, n_obj]
+            nd = moocore.is_nondominated(m)                                    # one of equal points
+            out.append((np.array([r.number for r, k in zip(recs, keep) if k])[nd], m[nd]))
+        return out
+
+    def _recombined(self, P: _Parents, archives: list) -> dict[str, Any] | None:
+        """A child made muscle by muscle from the archives: every peak objective bounded by τ (a
+        feasible parent's values, or a point drawn in the box of the feasible parents' values), each
+        muscle the archived one of least part in the sum objective within those bounds (the
+        ε-constraint optimum over the archived muscles when the parts add up exactly), else the one
+        nearest to them; then mutated. None without a feasible parent."""
+        rng = self.rng
+        F = np.array([r.values for r in P.recs if r.feasible], dtype=np.float64)
+        if not len(F):
+            return None
+        agg = self.aggregates or ()
+        is_max = np.array([a == "max" for a in agg])
+        j_sum = agg.index("sum")
+        if rng.rand() < 0.5:
+            tau = F[rng.randint(0, len(F))]
+        else:
+            lo, hi = F.min(axis=0), F.max(axis=0)
+            tau = lo + rng.rand(len(lo)) * (hi - lo)
+        child: dict[str, Any] = {}
+        for (num, cat, _), (numbers, m) in zip(self.blocks, archives):
+            excess = (m[:, is_max] / np.maximum(tau[is_max], 1e-300)).max(axis=1)
+            inside = excess <= 1.0
+            pick = int(np.argmin(np.where(inside, m[:, j_sum], np.inf))) if inside.any() else int(np.argmin(excess))
+            donor = self.history[int(numbers[pick])].params
+            for k in num:
+                child[P.num_names[k]] = donor[P.num_names[k]]
+            for k in cat:
+                child[self.cat_names[k]] = donor[self.cat_names[k]]
+        x = np.array([float(child[n]) for n in P.num_names])
+        return self._mutated(x, [child[n] for n in self.cat_names], P)
 
     def _violation(self, rec, names: tuple) -> float:
         c, scales = rec.constraints, self.scales or {}
@@ -144,11 +233,17 @@ class DesignNSGAII(NativeNSGAII):
                             cats[k] = P.cats[i1][k]
                     continue
                 if len(num):
-                    x[num] = sbx(rng, x[num], x1[num], self.low[num], self.high[num], self.eta_c)
+                    x[num] = sbx(rng, x[num], x1[num], self.low[num], self.high[num], self.eta_c, self.sbx_prob_var)
                 for k in cat:
                     if rng.rand() < 0.5:
                         cats[k] = P.cats[i1][k]
-        x = polynomial_mutation(rng, x, self.low, self.high, 1.0 / self.n_params, self.eta_m)
+        return self._mutated(x, cats, P)
+
+    def _mutated(self, x: np.ndarray, cats: list, P: _Parents) -> dict[str, Any]:
+        """Polynomial mutation of the coordinates, resampling of the sizes (each with probability
+        ``mutation_rate``/n), onto the grid where a coordinate has a step."""
+        rng = self.rng
+        x = polynomial_mutation(rng, x, self.low, self.high, self.mutation_rate / self.n_params, self.eta_m)
         for k, name in enumerate(self.cat_names):
             if rng.rand() < 1.0 / self.n_params:
                 choices = self.dists[name].choices
@@ -175,7 +270,15 @@ class DesignNSGAII(NativeNSGAII):
         rest = self._parents[gen]
         ctx_rest = _Parents(rest, self)
         ctx_first = ctx_rest.reordered(first)
-        return [self._child(ctx_first if i == 0 else ctx_rest) for i in range(B)]
+        archives = self._archives() if self.aggregates is not None and self.recombine_share > 0 else None
+        out = []
+        for i in range(B):
+            P = ctx_first if i == 0 else ctx_rest
+            child = None
+            if archives is not None and self.rng.rand() < self.recombine_share:
+                child = self._recombined(P, archives)
+            out.append(child if child is not None else self._child(P))
+        return out
 
 
 def make_proposer(algorithm: str, population_size: int, seed, space):

@@ -58,6 +58,9 @@ if TYPE_CHECKING:
     from ..gait.population import GaitSet
 
 
+#: Objectives made of per-muscle parts: the largest part (a peak over the muscles) or their sum.
+MUSCLE_AGGREGATE = {"walking_velocity": "max", "running_velocity": "max", "volume": "sum"}
+
 #: The violation of each constraint family that counts as one unit in a total violation
 #: (feasibility-first ranking): 1 cm of empty rest-length interval, 1 mm of moment arm, 10 % of a
 #: torque requirement, 1 percentage point of the fit draws' limits, 10 % of an assistance bound.
@@ -192,7 +195,8 @@ class Problem:
         return {n: VIOLATION_SCALES[n.split(".")[0]] for n in self.constraint_names}
 
     def muscle_blocks(self) -> tuple:
-        """Per muscle: (its variable names, its size names, the constraints only it sets): every
+        """Per muscle: (its variable names, its size names, the constraints only it sets, the
+        muscles its variables move): every
         ``sizing.``, ``moment_arm.`` and ``torque.`` constraint depends on one muscle's geometry
         (and the followers that move with it), so a muscle's coordinates taken whole from a parent
         keep that parent's values of these constraints — exactly without fit draws; with them
@@ -208,8 +212,30 @@ class Problem:
             cons = [f"{c}.{MUSCLE_NAMES[j]}" for j in sorted(moved) for c in ("sizing", "moment_arm")]
             cons += [f"torque.{r.action}.{r.gait}" for r in self.requirements if ACTION_MUSCLE[r.action] in moved]
             sizes = [n for n, (j, _) in zip(sp.size_names, sp.size_choices) if j in moved]
-            out.append((tuple(v.name for v in var), tuple(sizes), tuple(cons)))
+            out.append((tuple(v.name for v in var), tuple(sizes), tuple(cons), tuple(sorted(moved))))
         return tuple(out)
+
+    @property
+    def objective_aggregates(self) -> tuple | None:
+        """How each objective gathers its muscles' parts (:data:`MUSCLE_AGGREGATE`: the largest or
+        the sum), or None when an objective has no per-muscle parts."""
+        if any(o not in MUSCLE_AGGREGATE for o in self.objective_names):
+            return None
+        return tuple(MUSCLE_AGGREGATE[o] for o in self.objective_names)
+
+    def muscle_objectives(self, ev: "Evaluation") -> np.ndarray | None:
+        """Each muscle's part of each objective [B, 6, n_obj] (each objective is the largest or the
+        sum of its parts, :attr:`objective_aggregates`): the peak |velocity| of that muscle over the
+        gait's wearers [m/s], its volume π D²/4 · l0 [m³]; None when an objective has no parts."""
+        if self.objective_aggregates is None:
+            return None
+        cols = []
+        for name in self.objective_names:
+            if name.endswith("_velocity"):
+                cols.append(ev.velocity_max[name.split("_")[0]])
+            else:                                                               # volume
+                cols.append(np.pi * self.size_parameters(ev.sizes)["diameter"] ** 2 / 4.0 * ev.rest_length)
+        return np.stack(cols, axis=2)
 
     def with_gaits(self, gaits: dict, fit_draws: bool = True) -> "Problem":
         """The same problem (design space, margins, assistance tables, the same fit draws unless

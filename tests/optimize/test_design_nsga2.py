@@ -229,10 +229,10 @@ def test_children_take_each_muscle_from_the_parent_that_keeps_it(monkeypatch):
     reverse of the plain sum). Muscle 3, kept by both, is crossed by SBX (children off both
     parents' values, sizes from either)."""
     sizes = ("10mm", "20mm", "40mm")
-    blocks = [(("m1.a", "m1.b"), ("m1.size",), ("sizing.m1", "moment_arm.m1")),
-              (("m2.a", "m2.b"), ("m2.size",), ("sizing.m2", "torque.t2")),
-              (("m3.a", "m3.b"), ("m3.size",), ("sizing.m3",)),
-              (("m4.a",), (), ("sizing.m4", "moment_arm.m4"))]
+    blocks = [(("m1.a", "m1.b"), ("m1.size",), ("sizing.m1", "moment_arm.m1"), (0,)),
+              (("m2.a", "m2.b"), ("m2.size",), ("sizing.m2", "torque.t2"), (1,)),
+              (("m3.a", "m3.b"), ("m3.size",), ("sizing.m3",), (2,)),
+              (("m4.a",), (), ("sizing.m4", "moment_arm.m4"), (3,))]
     variables = [("m1.a", 0.0, 1.0), ("m1.b", -1.0, 1.0), ("m2.a", 0.0, 2.0), ("m2.b", 0.0, 1.0),
                  ("m3.a", 0.0, 1.0), ("m3.b", 0.0, 1.0), ("m4.a", 0.0, 1.0)]
     cons = [c for b in blocks for c in b[2]]
@@ -299,17 +299,17 @@ def test_muscle_blocks_cover_the_space_and_name_each_muscles_constraints(default
     study, _ = default_study
     problem = default_problem
     blocks = problem.muscle_blocks()
-    assert Counter(v for var, _, _ in blocks for v in var) == Counter(problem.space.names)
-    assert Counter(s for _, sz, _ in blocks for s in sz) == Counter(problem.space.size_names)
+    assert Counter(v for var, *_ in blocks for v in var) == Counter(problem.space.names)
+    assert Counter(s for _, sz, *_ in blocks for s in sz) == Counter(problem.space.size_names)
     seen = []
-    for var, sizes, cons in blocks:
+    for var, sizes, cons, moved in blocks:
         muscles = {v.split(".")[0] for v in var} | {s.split(".")[0] for s in sizes}
         assert len(muscles) == 1
         m = muscles.pop()
         i = MUSCLE_NAMES.index(m)
         want = {f"sizing.{m}", f"moment_arm.{m}"} | {f"torque.{r.action}.{r.gait}" for r in study.requirements
                                                      if ACTION_MUSCLE[r.action] == i}
-        assert set(cons) == want and len(cons) == len(want)
+        assert set(cons) == want and len(cons) == len(want) and moved == (i,)
         seen += cons
     per_muscle = [c for c in problem.constraint_names if c.split(".")[0] in ("sizing", "moment_arm", "torque")]
     assert Counter(seen) == Counter(per_muscle)
@@ -328,7 +328,7 @@ def _swapped_constraints(problem, n=8, seed=0):
     X = rng.uniform(b[:, 0], b[:, 1], (n, len(b)))
     Y = np.roll(X, 1, axis=0)
     H = []
-    for var, _, _ in blocks:
+    for var, *_ in blocks:
         idx = [names.index(v) for v in var]
         h = X.copy()
         h[:, idx] = Y[:, idx]
@@ -353,10 +353,10 @@ def test_per_muscle_constraints_are_separable_without_fit_draws(default_study, s
     assert "robust.fit" not in problem.constraint_names
     blocks, cn, GX, GY, GH = _swapped_constraints(problem)
     assert len(blocks) == (6 if symmetry == "none" else 3)
-    for k, (_, _, cons_k) in enumerate(blocks):
+    for k, (_, _, cons_k, _) in enumerate(blocks):
         own = [cn.index(c) for c in cons_k]
         np.testing.assert_allclose(GH[k][:, own], GY[:, own], rtol=0, atol=1e-12)
-        others = [cn.index(c) for j, (_, _, cons_j) in enumerate(blocks) if j != k for c in cons_j]
+        others = [cn.index(c) for j, (_, _, cons_j, _) in enumerate(blocks) if j != k for c in cons_j]
         np.testing.assert_allclose(GH[k][:, others], GX[:, others], rtol=0, atol=1e-12)
     assert np.any(GX[:, :6] > 0) and np.any(GX[:, :6] <= 0)         # the designs are not all alike
 
@@ -367,7 +367,7 @@ def test_moment_arms_are_separable_with_fit_draws(default_problem):
     swapping one block changes no other block's moment_arm. constraint and gives the block the
     donor's."""
     blocks, cn, GX, GY, GH = _swapped_constraints(default_problem)
-    for k, (_, _, cons_k) in enumerate(blocks):
-        for j, (_, _, cons_j) in enumerate(blocks):
+    for k, (_, _, cons_k, _) in enumerate(blocks):
+        for j, (_, _, cons_j, _) in enumerate(blocks):
             cols = [cn.index(c) for c in cons_j if c.startswith("moment_arm.")]
             np.testing.assert_allclose(GH[k][:, cols], (GY if j == k else GX)[:, cols], rtol=0, atol=1e-12)

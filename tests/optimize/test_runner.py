@@ -223,7 +223,12 @@ def test_real_problem_interface(tmp_path):
     stored = load_run_study(tmp_path / "run")
     t = stored.trials[-1]
     assert set(t.constraints) == set(problem.constraint_names)
-    assert set(t.user_attrs) == {"generation"}
+    assert set(t.user_attrs) == {"generation", "muscle_objectives"}
+    parts = np.asarray(t.user_attrs["muscle_objectives"])          # [6, n_obj]: peaks and sums of the muscles
+    agg = problem.objective_aggregates
+    assert parts.shape == (6, len(problem.objective_names))
+    np.testing.assert_allclose([parts[:, j].max() if a == "max" else parts[:, j].sum() for j, a in enumerate(agg)],
+                               t.values, rtol=1e-12, atol=0)
     assert set(t.params) == set(problem.space.names)
 
 
