@@ -21,7 +21,8 @@ to change:
   velocities) but one that is their sum (the volume) (``Problem.objective_aggregates``), each
   trial stores its muscles' parts (``muscle_objectives``); half of the children are then made
   muscle by muscle from the archive of non-dominated muscles seen so far: bounds τ on the peak
-  objectives (a feasible parent's values, or a point drawn in the box of theirs) and, for each
+  objectives (a feasible parent's values, or a point drawn in the box of theirs, reaching 10 % of
+  its span below it) and, for each
   muscle, the archived one of least volume within them — the ε-constraint optimum over the
   archived muscles, since the parts add up exactly (up to the fit draws' coupling) — then mutated.
 
@@ -103,6 +104,8 @@ class DesignNSGAII(NativeNSGAII):
     mutation_rate: float = 1.0
     #: share of children made muscle by muscle from the archives of muscles (:meth:`_recombined`)
     recombine_share: float = 0.5
+    #: how far below the feasible parents' values the drawn bounds reach (a share of their span)
+    tau_below: float = 0.1
 
     def __init__(self, population_size: int, seed, space, crossover_prob: float = 0.9,
                  eta_crossover: float = ETA_CROSSOVER, eta_mutation: float = ETA_MUTATION):
@@ -189,6 +192,7 @@ class DesignNSGAII(NativeNSGAII):
             tau = F[rng.randint(0, len(F))]
         else:
             lo, hi = F.min(axis=0), F.max(axis=0)
+            lo = lo - self.tau_below * (hi - lo)
             tau = lo + rng.rand(len(lo)) * (hi - lo)
         child: dict[str, Any] = {}
         for (num, cat, _), (numbers, m) in zip(self.blocks, archives):
