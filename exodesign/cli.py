@@ -405,24 +405,64 @@ def validate(study_file, schema_out):
 
 
 def _check_output_and_storage(study, folder: Path, study_file) -> None:
-    """The study's ``output`` folder may take a run of it, and its ``storage`` is a storage URL."""
+    """What ``optimize`` checks before it searches, leaving nothing behind: the study's ``output``
+    folder may take a run of it and can be created and written (no file in the way, not read-only,
+    not ``/proc``, not full: optimize's one-line refusals), and its ``storage`` opens — an RDB
+    answers, a journal is a regular file of records optuna can replay, or a file its folder can take
+    (:func:`~exodesign.optimize.storage.check_storage`)."""
     from .optimize.run_folder import check_run_folder
+    from .optimize.storage import StorageError, check_storage, is_journal_url, journal_path_of, shown_url
 
     run_dir = _run_dir(study, folder, None)
     require_folder_path(run_dir, field="output")
     check_run_folder(run_dir, study.name, resume=True, field="output")
+    _check_writable_folder(run_dir, "output")
     url = study.storage
-    if url is not None and not url.startswith("journal:"):
+    if url is None:
+        return
+    if not is_journal_url(url):
         try:
             from sqlalchemy.engine import make_url
 
             make_url(url)
         except Exception as e:  # noqa: BLE001 — sqlalchemy's ArgumentError and friends
-            from .optimize.storage import shown_url
-
             raise InputError(str(study_file), "storage", f"not a storage URL ({shown_url(url)}: "
                                                         f"{type(e).__name__}); e.g. postgresql://user@host/db "
                                                         "or journal:<path>") from None
+    try:
+        check_storage(url)
+    except StorageError as e:                       # optimize's message, naming the study file and field
+        msg = str(e)
+        raise InputError(str(study_file), "storage", msg[len("storage "):] if msg.startswith("storage ") else msg) from None
+    if is_journal_url(url) and not journal_path_of(url).exists():
+        require_folder_path(journal_path_of(url).parent, field="storage")
+        _check_writable_folder(journal_path_of(url).parent, "storage")
+
+
+def _check_writable_folder(path: Path, field: str) -> None:
+    """Create ``path`` (with its missing parents) and write a small file into it, as a run does, then
+    remove what this made: :func:`~exodesign.files.make_folder`'s one-line refusal (no such place, a
+    read-only or pseudo file system such as ``/proc``, no permission), or one naming a write that
+    fails (read-only, disk full)."""
+    import tempfile
+
+    path = Path(path)
+    created = _first_missing(path)
+    try:
+        make_folder(path, field)
+        try:
+            fd, probe = tempfile.mkstemp(dir=path, prefix=".exodesign-validate-")
+            try:
+                os.write(fd, b"exodesign validate: can a run write here?\n")
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+                os.unlink(probe)
+        except OSError as e:
+            raise InputError(str(path), field, f"cannot write into the folder ({_io_why(e)})") from None
+    finally:
+        if created is not None:
+            _remove_unused_run_dir(path, created)
 
 
 def _run_dir(study, folder: Path, out):
@@ -443,16 +483,26 @@ def _first_missing(path: Path) -> Path | None:
     return missing
 
 
-def _remove_unused_run_dir(run_dir: Path, created: Path | None) -> None:
+def _remove_unused_run_dir(run_dir: Path, created: Path | None) -> bool:
     """Remove a run folder this command created if the run never started (no run record, no
     stored trial), and the empty parents it created with it (``runs/``): a failed start leaves
-    nothing behind."""
+    nothing behind. Returns whether it removed the folder."""
+    import re
+
     journal = run_dir / "study.journal"
-    if (run_dir / "run.json").exists() or (journal.exists() and journal.stat().st_size > 0):
-        return
+    if (run_dir / "run.json").exists():
+        return False
+    if journal.exists() and journal.stat().st_size > 0:
+        # only the study's creation stored (the disk filled before the run record): nothing to resume
+        try:
+            small = journal.stat().st_size < (1 << 20)
+            if not small or re.search(rb'"op_code":\s*4\b', journal.read_bytes()):
+                return False
+        except OSError:
+            return False
     shutil.rmtree(run_dir, ignore_errors=True)
     if created is None:
-        return
+        return not run_dir.exists()
     here = Path(os.path.abspath(run_dir)).parent
     top = Path(os.path.abspath(created))
     while here != top.parent and (here == top or top in here.parents):
@@ -461,6 +511,7 @@ def _remove_unused_run_dir(run_dir: Path, created: Path | None) -> None:
         except OSError:
             break
         here = here.parent
+    return not run_dir.exists()
 
 
 @cli.command()
@@ -470,7 +521,7 @@ def _remove_unused_run_dir(run_dir: Path, created: Path | None) -> None:
 @click.option("--resume", is_flag=True, help="Continue the study stored in the run folder / storage.")
 @click.option("--overwrite", is_flag=True,
               help="Start a run folder of the same study over (only the files a run writes are removed).")
-@click.option("--seed", type=int, default=None, help="Override optimizer.seed.")
+@click.option("--seed", type=click.IntRange(min=0), default=None, help="Override optimizer.seed.")
 @click.option("--trials", type=click.IntRange(min=1), default=None, help="Override optimizer.trials (total).")
 @click.option("--storage", "storage_url", default=None,
               help="Any optuna storage URL (e.g. postgresql://…); default: a journal file in the run folder.")
@@ -498,7 +549,7 @@ def optimize(study_file, out, resume, overwrite, seed, trials, storage_url, work
         run_dir = _run_dir(study, folder, out)
         require_folder_path(run_dir)
         created = _first_missing(run_dir)
-        from .optimize.run_folder import (RunFolder, check_run_folder, clear_run_folder,
+        from .optimize.run_folder import (RunFolder, check_run_folder, clear_run_folder, idle_run_folder,
                                           recorded_mode_is_deterministic, started_but_empty)
         from .optimize.storage import stored_url
         from .runs import report_run, search
@@ -516,7 +567,9 @@ def optimize(study_file, out, resume, overwrite, seed, trials, storage_url, work
         check_run_folder(run_dir, study.name, resume=resume, overwrite=overwrite,
                          field="--out" if out is not None or not study.output else "output")
         if overwrite and run_dir.exists():
-            clear_run_folder(run_dir)            # the previous run's own files; nothing else
+            # the previous run's own files, never through a link; nothing else, and not under a live run
+            with idle_run_folder(run_dir, "stop it or let it end, then start it over with --overwrite"):
+                clear_run_folder(run_dir, "--out" if out is not None or not study.output else "output")
         if resume and url is None and started_but_empty(run_dir, study.name):
             click.echo(f"{run_dir}: the run was stopped before it stored anything; starting it", err=True)
             resume = False
@@ -529,7 +582,13 @@ def optimize(study_file, out, resume, overwrite, seed, trials, storage_url, work
         if overrides or not (run_dir / "study.resolved.yaml").exists():
             # first: a run killed before it ends can still be reported (exodesign report)
             make_folder(run_dir, "--out" if out is not None or not study.output else "output")
-            RunFolder(run_dir).write_resolved_study(study, study_file)
+            try:
+                RunFolder(run_dir).write_resolved_study(study, study_file)
+            except OSError as e:             # a full disk, a read-only folder: the folder made above goes again
+                if created is not None:
+                    _remove_unused_run_dir(run_dir, created)
+                _fail(f"{run_dir}: cannot start the run: cannot write ({_io_why(e)}); nothing was stored — free "
+                      "space or fix the folder, then run the same command again")
         resume_cmd = " ".join(shlex.quote(a) for a in ["exodesign", "optimize", str(study_file), "--out",
                                                         str(run_dir), "--resume"])
         try:
@@ -539,6 +598,9 @@ def optimize(study_file, out, resume, overwrite, seed, trials, storage_url, work
             click.echo(f"interrupted: finished trials are stored in {run_dir}; continue with --resume", err=True)
             sys.exit(EXIT_INTERRUPTED)
         except OSError as e:
+            if created is not None and _remove_unused_run_dir(run_dir, created):     # it stored nothing
+                _fail(f"{run_dir}: cannot start the run: cannot write ({_io_why(e)}); nothing was stored — free "
+                      "space or fix the folder, then run the same command again")
             _fail(f"{run_dir}: the run stopped: cannot write ({_io_why(e)}); every generation stored before is "
                   f"kept — fix it, then `{resume_cmd}`")
         try:
@@ -591,14 +653,19 @@ def worker(target, storage_url, trials, quiet):
 @cli.command()
 @click.argument("run_dir", type=click.Path(file_okay=False, path_type=Path))
 def report(run_dir):
-    """Rewrite the report, tables, figures and design files of a run folder from its storage."""
+    """Rewrite the report, tables, figures and design files of a run folder from its storage
+    (refused while a run still searches in it)."""
     import matplotlib
 
     matplotlib.use("Agg")
     try:
+        from .optimize.run_folder import idle_run_folder, refuse_links
         from .runs import report_from_run_dir
 
-        summary = report_from_run_dir(run_dir)
+        refuse_links(run_dir, None)
+        # held while the report is written: a run cannot start (or --resume) under it
+        with idle_run_folder(run_dir, f"run `exodesign report {shlex.quote(str(run_dir))}` when the run ends"):
+            summary = report_from_run_dir(run_dir)
     except KeyboardInterrupt:
         click.echo(f"interrupted: the storage of {run_dir} is untouched; run the same command again", err=True)
         sys.exit(EXIT_INTERRUPTED)
@@ -625,7 +692,8 @@ def report(run_dir):
               help="rescale: every subject given the height; binned: the subjects whose height is near it.")
 @click.option("--mass", type=click.Choice(["keep", "bmi"]), default="keep", show_default=True,
               help="Body mass of rescaled subjects: kept, or scaled at constant BMI.")
-@click.option("--seed", type=int, default=None, help="Override optimizer.seed (the same at every height).")
+@click.option("--seed", type=click.IntRange(min=0), default=None,
+              help="Override optimizer.seed (the same at every height).")
 @click.option("--jobs", type=click.IntRange(min=1), default=1, show_default=True,
               help="Heights optimised in parallel processes.")
 @click.option("--height-figures", is_flag=True, help="Also write each height's run-folder figures.")
@@ -669,12 +737,13 @@ def sweep(study_file, heights, out, trials, design, mode, mass, seed, jobs, heig
               help="mot: which mean cycle (default: every gait, <stem>_<gait>.mot).")
 @click.option("--knee", type=click.Choice(["flexion", "gait2392"]), default=None,
               help="osim, mot: knee_flexion (+ in flexion, default) or knee_angle (− in flexion, gait2392).")
-def export(run_dir, design_id, fmt, out, height, gait, knee):
+@click.option("--overwrite", is_flag=True, help="Replace an existing --out file (never a symbolic link).")
+def export(run_dir, design_id, fmt, out, height, gait, knee, overwrite):
     """Export a design of a run (or a design file) to yaml, OpenSim .osim, MuJoCo MJCF or .mot cycles."""
     from .export.command import export as do_export
 
     try:
-        paths = do_export(run_dir, design_id, fmt, out, height, gait=gait, knee=knee)
+        paths = do_export(run_dir, design_id, fmt, out, height, gait=gait, knee=knee, overwrite=overwrite)
     except ExodesignError as e:
         _fail(str(e))
     for p in paths:

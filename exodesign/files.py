@@ -2,7 +2,8 @@
 
 Every writer puts its output to a temporary name next to the target (:func:`temp_path`) and
 renames it over the target; a failure removes the temporary file and names the target in the
-``OSError``; what a killed writer left is cleared first (:func:`remove_stale`).
+``OSError``; what a killed writer left is cleared first (:func:`remove_stale`). A target file
+that is a symbolic link is refused (:func:`refuse_link`): no writer writes through a link.
 
 Also here: where output may go (``require_folder_path``, ``require_file_path``, ``make_folder``),
 reading a user's text file with a size cap (``read_user_text``), the temporary names of atomic
@@ -23,7 +24,7 @@ from .errors import InputError
 
 __all__ = ["atomic_write", "write_text", "write_json", "write_csv", "jsonable", "read_json", "StagedFiles",
            "atomic_directory", "check_out_folder", "write_table", "require_folder_path", "require_file_path",
-           "make_folder", "read_user_text", "temp_path", "remove_stale", "file_in_the_way"]
+           "make_folder", "read_user_text", "temp_path", "remove_stale", "file_in_the_way", "refuse_link"]
 
 
 # ---- paths: where output may go, temporary names, what a killed writer left ---------------------
@@ -144,10 +145,27 @@ def remove_stale(path) -> list[str]:
 
 # ---- atomic writers ----------------------------------------------------------------------------
 
+def refuse_link(path, field: str | None = None) -> None:
+    """Raise InputError (naming ``path`` and ``field``) if ``path`` is a symbolic link (dangling or
+    not): a writer neither writes through a link into its target nor silently replaces the link."""
+    path = Path(path)
+    if path.is_symlink():
+        try:
+            target = os.readlink(path)
+        except OSError:
+            target = "?"
+        raise InputError(str(path), field, f"is a symbolic link (to {target}); exodesign neither writes through a "
+                                           "link nor replaces one: remove the link or write elsewhere")
+
+
 def atomic_write(path, write, fsync: bool = False) -> str:
     """Call ``write(tmp_path)``, then rename the temporary file onto ``path``; returns its name.
-    ``fsync``: flush the file to the disk before the rename (records a crash must not lose)."""
+    ``fsync``: flush the file to the disk before the rename (records a crash must not lose).
+
+    A ``path`` that is a symbolic link is refused (:func:`refuse_link`, one-line InputError):
+    the link's target is never written and the link is not replaced by a file."""
     path = Path(path)
+    refuse_link(path)
     remove_stale(path)
     tmp = temp_path(path)
     try:
@@ -234,8 +252,10 @@ class StagedFiles:
 
     def add(self, final, write, keep_suffix: bool = False) -> Path:
         """``write(tmp)`` for target ``final``; ``keep_suffix``: the temporary name ends in the
-        target's suffix (writers that pick the format from it, e.g. matplotlib)."""
+        target's suffix (writers that pick the format from it, e.g. matplotlib). A ``final`` that is a
+        symbolic link is refused (:func:`refuse_link`), as by :func:`atomic_write`."""
         final = Path(final)
+        refuse_link(final)
         final.parent.mkdir(parents=True, exist_ok=True)
         remove_stale(final)
         tmp = (final.with_name(f".{final.stem}.tmp-{os.getpid()}{final.suffix}") if keep_suffix

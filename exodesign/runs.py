@@ -45,11 +45,36 @@ def search(study, problem, run_dir, *, storage_url=None, resume: bool = False, s
                        trials=trials, progress=progress)
 
 
+def run_seeds(optuna_study, seed) -> tuple[int | None, int | None]:
+    """(the run's seed, ``seed`` if it is another one) — the run's seed is the ``seed`` of the
+    exodesign signature its optuna study was created with, else ``seed``."""
+    try:
+        stored = (optuna_study.user_attrs.get("exodesign") or {}).get("seed")
+    except Exception:  # noqa: BLE001 — a storage that cannot say: the seed given
+        stored = None
+    if stored is None or isinstance(stored, bool) or not isinstance(stored, int):
+        return (None if seed is None else int(seed)), None
+    if seed is None or int(seed) == stored:
+        return stored, None
+    return stored, int(seed)
+
+
 def report_run(run_dir, study, problem, optuna_study, *, study_path=None, make_figures: bool = True, **record) -> dict:
     """Analyse a run's stored trials and write its results into ``run_dir``; returns the metadata.
 
     ``record``: ``seed``, ``storage_url``, ``command``, ``status``, ``wall_time_s``,
-    ``extra_metadata`` for ``metadata.json`` (see ``write_run_folder``)."""
+    ``extra_metadata`` for ``metadata.json`` (see ``write_run_folder``).
+
+    The seed reported is the run's — the one its stored study was created with (its signature) —
+    whatever ``seed`` (this session's, e.g. ``--resume --seed 99``) says; a session seed that
+    differs is reported beside it (``session_seed``)."""
+    run_seed, session_seed = run_seeds(optuna_study, record.get("seed"))
+    if run_seed is not None:
+        record["seed"] = run_seed
+        if study.optimizer.seed != run_seed:         # the study as searched: its run's seed
+            study = study.model_copy(update={"optimizer": study.optimizer.model_copy(update={"seed": run_seed})})
+    if session_seed is not None:
+        record["extra_metadata"] = {**(record.get("extra_metadata") or {}), "session_seed": session_seed}
     analysis = analyse_run(study, problem, optuna_study, figures=make_figures)
     if make_figures:                             # what report.html shows (computed, no files)
         analysis = replace(analysis, views=run_views(analysis))

@@ -13,7 +13,7 @@ import json
 from pathlib import Path
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from .errors import InputError, field_and_message
 from .gait.population import CYCLE_DURATION_S_RANGE, MASS_KG_RANGE, SPEED_MPS_RANGE
@@ -27,6 +27,19 @@ ACTIONS = ("hip_extension", "hip_flexion", "knee_flexion", "knee_extension",
 ACTION_MUSCLE = {a: i for i, a in enumerate(ACTIONS)}
 #: Objectives that need an ``assistance`` block.
 ASSIST_OBJECTIVES = ("air_per_stride", "valve_conductance", "assistance_error")
+
+
+def _no_nul(value):
+    """A path (or storage URL) holding a NUL byte names no file: refused, naming the field."""
+    if isinstance(value, str) and "\x00" in value:
+        raise ValueError("holds a NUL byte (\\0): no file name can hold one")
+    return value
+
+
+#: A file or folder path (or a storage URL) of a study file: text without NUL bytes.
+PathText = Annotated[str, AfterValidator(_no_nul)]
+#: A seed: numpy's generators take no negative seed.
+Seed = Annotated[int, Field(ge=0)]
 
 
 def _takes_bool(annotation) -> bool:
@@ -58,13 +71,13 @@ class Resample(_Strict):
     n: int = Field(gt=0, le=100_000)
     height_mean_m: float = Field(gt=0.5, lt=2.5)
     height_sd_m: float = Field(ge=0, lt=0.5)
-    seed: int = 0
+    seed: Seed = 0
 
 
 class GaitFile(_Strict):
     """A subject's own gait file(s) (CSV from ``exodesign imu``, OpenSim .mot/.sto)."""
 
-    paths: list[str] = Field(min_length=1, description="files of one subject (relative to the study file)")
+    paths: list[PathText] = Field(min_length=1, description="files of one subject (relative to the study file)")
     gait: Literal["walking", "running"]
     height_m: float = Field(gt=0.5, lt=2.5)
     mass_kg: float | None = Field(default=None, gt=MASS_KG_RANGE[0], lt=MASS_KG_RANGE[1])
@@ -74,7 +87,7 @@ class GaitFile(_Strict):
     duration_s: float | None = Field(default=None, gt=CYCLE_DURATION_S_RANGE[0], lt=CYCLE_DURATION_S_RANGE[1],
                                      description="cycle duration [s] of phase-normalised files")
     speed_mps: float | None = Field(default=None, gt=SPEED_MPS_RANGE[0], lt=SPEED_MPS_RANGE[1])
-    grf: str | None = Field(default=None, description="OpenSim .mot of ground reaction forces (relative to the "
+    grf: PathText | None = Field(default=None, description="OpenSim .mot of ground reaction forces (relative to the "
                                                       "study file): time-based files are cut at its heel strikes")
     grf_column: str | None = Field(default=None, description="vertical-force column of the grf file; null: found by "
                                                              "side (R_/L_ground_force_vy, ground_force_r/l_vy, "
@@ -89,7 +102,7 @@ class GaitFile(_Strict):
                                   "Butterworth); null: 6 walking, 10 running; none or 0: off")
     shape_check: bool = Field(default=True, description="compare each joint's cycle with the shipped population's "
                                                         "(inverted signs, swapped columns); false for unusual gait")
-    moments: list[str | None] | None = Field(
+    moments: list[PathText | None] | None = Field(
         default=None, description="inverse-dynamics file of each path (OpenSim .sto in N·m, or CSV; null where none), "
                                   "relative to the study file; N·m needs mass_kg")
     moment_units: Literal["N*m", "N*m/kg"] | None = Field(default=None, description="unit of CSV moment files whose "
@@ -183,7 +196,7 @@ def _sizes_default() -> dict[str, list[Literal["10mm", "20mm", "40mm"]]]:
 
 
 class DesignSpace(_Strict):
-    base: str = Field(default="paper", description="preset name or a design YAML path (relative to the study)")
+    base: PathText = Field(default="paper", description="preset name or a design YAML path (relative to the study)")
     variables: list[Variable] = Field(min_length=1)
     symmetry: Literal["none", "antagonist"] = "none"
     min_abs_offset_m: float = Field(default=0.02, ge=0, lt=0.3,
@@ -276,7 +289,7 @@ class Robustness(_Strict):
         default="refit", description="refit: standing-set tendons are set again on the displaced fit (as at "
                                      "each donning); keep: tendons stay as set on the nominal geometry")
     share: float = Field(default=0.95, gt=0, le=1, description="share of draws each wearer must fit in [-]")
-    seed: int | None = Field(default=None, description="seed of the draws; null: optimizer.seed")
+    seed: Seed | None = Field(default=None, description="seed of the draws; null: optimizer.seed")
 
 
 class Holdout(_Strict):
@@ -284,7 +297,7 @@ class Holdout(_Strict):
     height, on which every Pareto design is checked afterwards."""
 
     share: float = Field(default=0.2, ge=0, lt=1, description="share of each dataset's wearers held out [-]")
-    seed: int | None = Field(default=None, description="seed of the split; null: optimizer.seed")
+    seed: Seed | None = Field(default=None, description="seed of the split; null: optimizer.seed")
 
 
 class TorqueRequirement(_Strict):
@@ -342,7 +355,7 @@ class Assistance(_Strict):
     """
 
     windows: list[AssistanceWindow] = Field(default=[], description="shares of the biological moment")
-    tables: dict[Literal["walking", "running"], str] = Field(
+    tables: dict[Literal["walking", "running"], PathText] = Field(
         default={}, description="per gait: CSV of N·m/kg over the cycle (relative to the study file), added to "
                                 "the windows")
     min_pressure_bar: float = Field(default=0.2, ge=0, lt=10, description="pre-pressure of the opposing muscle "
@@ -386,7 +399,7 @@ class Optimizer(_Strict):
     population_size: int = Field(default=100, ge=4, le=100_000)
     trials: int | None = Field(default=2000, gt=0, le=10_000_000)
     time_budget_s: float | None = Field(default=None, gt=0)
-    seed: int = 0
+    seed: Seed = 0
     deterministic: bool = Field(
         default=False, description="generation-synchronous search: the same seed gives the same trials for any "
                                    "number of workers (and after a resume); workers wait for each other once per "
@@ -432,8 +445,10 @@ class Study(_Strict):
                              "air_per_stride", "valve_conductance", "assistance_error"]] = Field(
         default=["walking_velocity", "running_velocity"], min_length=1)
     optimizer: Optimizer = Optimizer()
-    storage: str | None = Field(default=None, description="optuna storage URL; null: journal file in the run folder")
-    output: str | None = Field(default=None, description="run folder (relative to the study file); null: runs/<name>")
+    storage: PathText | None = Field(default=None, description="optuna storage URL; null: journal file in the run "
+                                                               "folder")
+    output: PathText | None = Field(default=None, description="run folder (relative to the study file); null: "
+                                                              "runs/<name>")
 
     @model_validator(mode="after")
     def _consistent(self):

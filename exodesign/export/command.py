@@ -13,7 +13,7 @@ from pathlib import Path
 
 from ..errors import InputError
 from ..files import StagedFiles
-from ..files import require_file_path
+from ..files import refuse_link, require_file_path
 from .formats import (KNEE_CONVENTIONS, build_export_osim, design_yaml_text, export_height, export_mjcf,
                       gait_angles, mot_table, muscle_table, pressure_limits, provenance)
 from .source import load_run_study, resolve_design, source_gaitsets
@@ -40,6 +40,15 @@ def _check_format(fmt, out: Path) -> str:
         raise InputError(str(out), "--format", f"{f} export, but --out ends in {out.suffix!r} "
                                                f"(the {suffix_fmt} suffix); rename --out or change --format")
     return f
+
+
+def _check_replace(path: Path, overwrite: bool) -> None:
+    """An existing ``path`` is replaced only with ``overwrite``; a symbolic link never (the export
+    would replace the link, or through it the file it points to)."""
+    if path.is_symlink():
+        refuse_link(path, "--out")
+    if path.exists() and not path.is_dir() and not overwrite:
+        raise InputError(str(path), "--out", "file exists; give --overwrite to replace it (or choose another name)")
 
 
 def _check_out(out: Path) -> None:
@@ -103,7 +112,7 @@ def _no_equals(text: str) -> str:
 
 
 # ---- the command -----------------------------------------------------------------------------------
-def export(run_dir, design_id, fmt, out, height=None, *, gait=None, knee=None) -> list[Path]:
+def export(run_dir, design_id, fmt, out, height=None, *, gait=None, knee=None, overwrite: bool = True) -> list[Path]:
     """Export one design; returns every file written.
 
     Parameters
@@ -126,6 +135,9 @@ def export(run_dir, design_id, fmt, out, height=None, *, gait=None, knee=None) -
         mot only: which mean cycle (default every gait of the run's population).
     knee : {"flexion", "gait2392"} or None
         osim and mot only: knee coordinate ``knee_flexion`` = +θk (default) or ``knee_angle`` = −θk.
+    overwrite : bool
+        Replace a file that exists (default here; ``exodesign export`` refuses one without
+        ``--overwrite``). A ``out`` that is a symbolic link is always refused.
 
     Returns
     -------
@@ -135,11 +147,14 @@ def export(run_dir, design_id, fmt, out, height=None, *, gait=None, knee=None) -
     ------
     InputError
         Unknown format, missing run folder, unknown design id, bad height, option that does not
-        apply, missing engine (osim needs opensim); nothing is written.
+        apply, missing engine (osim needs opensim), an existing file without ``overwrite``, a
+        symbolic link as a file to write; nothing is written.
     """
     out = Path(out)
     fmt = _check_format(fmt, out)
     _check_out(out)
+    if fmt != "mot":                  # mot: each gait's file is checked in _export_mot
+        _check_replace(out, overwrite)
     src = resolve_design(run_dir, design_id)
     source = str(src.path)
     gait, knee = _check_options(fmt, out, source, height, gait, knee)
@@ -151,7 +166,7 @@ def export(run_dir, design_id, fmt, out, height=None, *, gait=None, knee=None) -
             return staged.commit()
 
         if fmt == "mot":
-            return _export_mot(src, out, gait, knee, staged)
+            return _export_mot(src, out, gait, knee, staged, overwrite)
 
         h = export_height(design, height, source)
         study = load_run_study(src, required=False)
@@ -202,7 +217,7 @@ def export(run_dir, design_id, fmt, out, height=None, *, gait=None, knee=None) -
         staged.discard()
 
 
-def _export_mot(src, out: Path, gait, knee: str, staged: StagedFiles) -> list[Path]:
+def _export_mot(src, out: Path, gait, knee: str, staged: StagedFiles, overwrite: bool = True) -> list[Path]:
     from ..gait.opensim_io import write_opensim_table
 
     gaitsets, what = source_gaitsets(src)
@@ -215,6 +230,7 @@ def _export_mot(src, out: Path, gait, knee: str, staged: StagedFiles) -> list[Pa
         targets = [(g, out.with_name(f"{out.stem}_{g}{out.suffix}")) for g in gaitsets]
     for _, path in targets:
         _check_out(path)
+        _check_replace(path, overwrite)
     for g, path in targets:
         gs = gaitsets[g]
         labels, data, duration = mot_table(gs, knee)

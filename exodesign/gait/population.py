@@ -667,7 +667,8 @@ def load_gait_files(paths, *, gait: str, height_m: float, subject_id: str | None
                     threshold_n: float = 20.0, knee_sign: str | None = None,
                     model: str | None = None, in_degrees: bool | None = None,
                     units: str | None = None, n_samples: int = 101, shape_check: bool = True,
-                    moments=None, moment_units: str | None = None, lowpass_hz=None) -> GaitSet:
+                    moments=None, moment_units: str | None = None, lowpass_hz=None,
+                    curve_check: bool = True) -> GaitSet:
     """A GaitSet of one subject from the user's files (all ``paths`` are that subject's).
 
     Each file is a CSV (:func:`~exodesign.gait.csv_io.read_angle_csv`) or an OpenSim
@@ -698,10 +699,18 @@ def load_gait_files(paths, *, gait: str, height_m: float, subject_id: str | None
     (:func:`~exodesign.gait.intake.check_gait_type`); each joint's mean cycle is compared with the
     shipped population's (:mod:`exodesign.gait.shape`: inverted signs, swapped columns; the
     moments with :func:`~exodesign.gait.moments.check_moments`) unless ``shape_check`` is False.
+    Whatever ``shape_check`` says, the joint curves are checked beyond their shape
+    (:mod:`exodesign.gait.curves`): sample-to-sample spikes on the raw record and strides per cycle
+    always (a record taken whole that holds n strides is cut into them at its kinematic heel
+    strikes, ``events_from`` "whole_record+kinematics"; other cycles that repeat are refused), and
+    each file's mean angle (offset) and range of motion (units) against the shipped population's
+    unless ``curve_check`` is False (gait genuinely unlike the healthy population's).
     The subject is marked adult unless ``age`` < 18 is given. ``cycles.info`` records per cycle
     the file's intake: start_s, end_s, events_from, knee_sign, knee_sign_source, lowpass_hz,
     sample_rate_hz, resampled_uniform.
     """
+    from .curves import (check_offsets, check_one_stride, check_ranges, check_spikes, record_closes, record_strides,
+                         split_whole_record)
     from .intake import (check_bmi, check_cycles_close, check_gait_type, check_record_closes, duty_factor,
                          grf_vertical_column, kinematic_heel_strikes, lowpass_series, resolve_lowpass)
 
@@ -748,6 +757,7 @@ def load_gait_files(paths, *, gait: str, height_m: float, subject_id: str | None
         raise GaitDataError(str(paths[0]), "moments", f"{len(moments)} moment file(s) for {len(paths)} angle file(s)")
     angles, dsrc, sources, gaps, moms, msrcs, sidev, infos, duties = [], [], [], [], [], [], [], [], []
     durs: list[np.ndarray | list[float]] = []
+    groups: list[tuple[str, tuple, int]] = []          # (file, columns, cycles) in the order of ``angles``
     tables: dict = {}
     g = None
     series = None
@@ -770,7 +780,11 @@ def load_gait_files(paths, *, gait: str, height_m: float, subject_id: str | None
                     raise GaitDataError(str(p), "phase", "phase-normalised file: give the cycle duration "
                                                          "(--duration-s, duration_s [s]) or the speed "
                                                          "(--speed-mps, speed_mps [m/s])")
+                check_spikes(str(p), series.angles, ph * d, gait, series.columns, cycle_s=d)
+                check_one_stride(str(p), closed[0], series.columns[1], "cycle (0-100 %)",
+                                 "give one cycle per file, heel strike to heel strike")
                 angles.append(closed)
+                groups.append((str(p), tuple(series.columns), 1))
                 durs.append([d])
                 dsrc.append([ds])
                 gaps.append(gap)
@@ -794,6 +808,7 @@ def load_gait_files(paths, *, gait: str, height_m: float, subject_id: str | None
                                                           "from it; a duration is for phase-normalised files only")
             raw = series
             a_raw = np.asarray(series.angles)
+            check_spikes(str(p), a_raw, series.time_s, gait, series.columns)     # before the filter smears them
             periodic = events is None and grf is None and np.allclose(a_raw[-1], a_raw[0], rtol=0, atol=1e-9)
             # a record that ends exactly where it began is a mean cycle already processed (e.g. exodesign imu)
             series, frec = lowpass_series(series, None if periodic and lowpass_hz is None else cutoff, gait)
@@ -822,7 +837,17 @@ def load_gait_files(paths, *, gait: str, height_m: float, subject_id: str | None
                 ev = np.array([t[0], t[-1]])
                 how = "whole_record"
                 lo, hi = STRIDE_DURATION_S[gait]
-                if not (lo <= t[-1] - t[0] <= hi):
+                span = float(t[-1] - t[0])
+                n_strides, r_rep = record_strides(series) if span >= lo else (1, float("nan"))
+                if n_strides > 1 and not (lo <= span / n_strides <= hi and record_closes(series)):
+                    if lo <= span <= hi and record_closes(series):       # never one cycle of n strides
+                        raise GaitDataError(str(p), series.columns[1], f"the record ({span:.2f} s) repeats {n_strides} "
+                                                                       f"times (correlation {r_rep:.2f}), but {n_strides} "
+                                                                       f"strides of {span / n_strides:.2f} s are not "
+                                                                       f"{gait} strides ({lo:g}-{hi:g} s): give the "
+                                                                       "heel-strike times (--events; events_s:)")
+                    n_strides = 1
+                if n_strides == 1 and not (lo <= span <= hi):
                     raise GaitDataError(str(p), "time", f"the record lasts {t[-1] - t[0]:.2f} s; with no ground "
                                                         f"reaction forces or events it would be one {gait} cycle, but a "
                                                         f"{gait} stride lasts {lo:g}-{hi:g} s: give the ground reaction "
@@ -830,7 +855,16 @@ def load_gait_files(paths, *, gait: str, height_m: float, subject_id: str | None
                                                         "strike times (--events; events_s:) to cut the strides, or cut "
                                                         "the file to one cycle")
                 check_record_closes(series, gait)
+                if n_strides > 1:       # heel strike to heel strike, n strides: cut at the kinematic heel strikes
+                    ev = split_whole_record(str(p), t, kinematic_heel_strikes(t, series.angles, gait), n_strides,
+                                            series.columns[1])
+                    how = "whole_record+kinematics"
             cut = cut_cycles(series, ev, n_samples)
+            if not how.startswith("whole_record"):
+                for c, t0, t1 in zip(cut.angles, cut.start_s, cut.end_s):
+                    check_one_stride(str(p), c, series.columns[1], f"{sd} cycle {t0:.3f}-{t1:.3f} s",
+                                     "heel strikes missed between the events? give every heel strike of the one "
+                                     "foot (--events; events_s:), or cut at the ground reaction forces (--grf)")
             if cut.angles.shape[0] == 0:
                 raise GaitDataError(str(p), "time", f"no whole cycle of the {sd} leg between the events inside "
                                                     f"the record ({t[0]:.3f}-{t[-1]:.3f} s; events "
@@ -840,6 +874,7 @@ def load_gait_files(paths, *, gait: str, height_m: float, subject_id: str | None
                 check_cycles_close(p, sd, cut.closure_gap, cut.start_s, cut.end_s)
             k_here = len(cut.duration_s)
             angles.append(cut.angles)
+            groups.append((str(p), tuple(series.columns), k_here))
             durs.append(cut.duration_s)
             dsrc.append(["time_column"] * k_here)
             gaps.append(cut.closure_gap)
@@ -879,6 +914,12 @@ def load_gait_files(paths, *, gait: str, height_m: float, subject_id: str | None
         from .shape import check_joint_shapes
 
         check_joint_shapes(label, a, gait, reference_cycle(gait, a.shape[-2]), columns=getattr(series, "columns", None))
+    if curve_check:                 # after the shape check: a swapped or inverted column is named as such first
+        at = 0
+        for src, cols, n in groups:
+            check_ranges(src, a[at:at + n], gait, cols)
+            check_offsets(src, a[at:at + n], gait, cols)
+            at += n
     dur = np.concatenate(durs)
     finite = [d for d in duties if np.isfinite(d)]
     check_gait_type(label, gait, a, dur, float(np.mean(finite)) if finite else float("nan"))

@@ -2,10 +2,20 @@
 
 A reference front (``exodesign/data/fronts/<study name>.json``, written by ``bench/search.py
 --reference``) holds the non-dominated feasible objective vectors of long runs of one problem. It
-applies to a run only when the run's problem is the same: :func:`problem_digest` (SHA-256 of
-the study's problem — everything but its name, description, optimizer budget and operators,
-storage and output — with the seeds of its fit draws and held-out split resolved, and the
-searched wearers by dataset and subject id).
+applies to a run only when the run's problem is the same: :func:`problem_digest`, the digest of
+:func:`problem_fingerprint`.
+
+:func:`problem_fingerprint` is the identity of a problem — everything that decides what a design
+evaluates to and whether it is feasible: the study but its name, description, ``optimizer`` (how
+the search runs and how long; the resume check compares algorithm, operators, population size and
+mode on their own), storage and output, with the seeds of its fit draws and held-out split
+resolved (null → ``optimizer.seed``), a design-file base and assistance tables by their content,
+the searched wearers (dataset/subject id per gait), a SHA-256 of their processed data (angles,
+durations, heights, masses, moments: float64 bytes, the same on every CPU —
+``tests/unit/test_cpu_independence.py``) and :data:`~exodesign.optimize.problem.EVALUATION_VERSION`.
+A run stores it (digest and per-field values) in its study's ``exodesign`` user attr and refuses
+a resume or a joining worker whose problem differs, naming the first differing field
+(:func:`exodesign.optimize.loop.check_signature`).
 
 :func:`convergence` says, for a run's final feasible front, its hypervolume as a share of the
 reference front's (moocore, at the study's reference point) when a reference applies; else whether
@@ -20,8 +30,8 @@ from importlib import resources
 
 import numpy as np
 
-__all__ = ["FRONT_FORMAT", "ReferenceFront", "problem_digest", "load_reference_front", "hypervolume",
-           "convergence", "Convergence"]
+__all__ = ["FRONT_FORMAT", "ReferenceFront", "Fingerprint", "problem_fingerprint", "problem_digest",
+           "first_difference", "load_reference_front", "hypervolume", "convergence", "Convergence"]
 
 FRONT_FORMAT = "exodesign-front/1"
 #: Generations over which a run without a reference front must still improve to be "converging".
@@ -30,25 +40,137 @@ WINDOW = 10
 SETTLED = 1e-3
 
 
-def problem_digest(study, gaits: dict | None = None) -> str:
-    """SHA-256 (hex) of what defines a study's problem (module docstring).
+#: Study fields outside a problem's identity: the name (checked by the storage), what is said about
+#: it, where it is stored and written, and the optimizer block (budget, time limit, polish, seed —
+#: the sampler's; algorithm, operators, population size and mode are checked on their own).
+NOT_THE_PROBLEM = ("name", "description", "optimizer", "storage", "output")
+#: A wearer list longer than this is kept in the fingerprint as its count and SHA-256.
+MAX_LISTED_WEARERS = 200
+
+
+@dataclass(frozen=True)
+class Fingerprint:
+    """The identity of a problem (module docstring).
+
+    Attributes
+    ----------
+    digest : SHA-256 (hex) of ``fields``
+    fields : dict dotted field (``limits.max_contraction``, ``wearers.walking``, ``wearers_data``,
+        ``evaluation_version``) → canonical JSON value, in the study's order
+    """
+
+    digest: str
+    fields: dict
+
+    def to_json(self) -> dict:
+        return {"digest": self.digest, "fields": dict(self.fields)}
+
+
+def _sha256(*parts) -> str:
+    h = hashlib.sha256()
+    for p in parts:
+        h.update(p if isinstance(p, bytes) else str(p).encode())
+    return h.hexdigest()
+
+
+def _array_bytes(a) -> bytes:
+    a = np.ascontiguousarray(np.asarray(a, dtype=np.float64))
+    return repr(a.shape).encode() + a.tobytes()
+
+
+def _flatten(value, key: str, out: dict) -> None:
+    """Dicts and lists of dicts into dotted keys; anything else (scalars, lists of scalars, null) is a leaf."""
+    if isinstance(value, dict) and value:
+        for k, v in value.items():
+            _flatten(v, f"{key}.{k}" if key else str(k), out)
+    elif isinstance(value, list) and value and all(isinstance(v, dict) for v in value):
+        for i, v in enumerate(value):
+            _flatten(v, f"{key}.{i}", out)
+    else:
+        out[key] = value
+
+
+def problem_fingerprint(study, gaits: dict | None = None, *, base=None, tables: dict | None = None) -> Fingerprint:
+    """The identity of a study's problem (module docstring).
 
     Parameters
     ----------
     study : Study
-    gaits : dict gait → GaitSet of the searched wearers (``Problem.gaits`` values' ``gaitset``), or None
+    gaits : dict gait → GaitSet of the searched wearers (``Problem.gaits`` values' ``gaitset``), or
+        None (then the user gait files count by their paths, and no wearer is listed)
+    base : Design, optional
+        The base design (``Problem.space.base``): a design-file base counts by its content.
+    tables : dict, optional
+        gait → (phase, N·m/kg) of the assistance tables (``Problem.assist_tables``): they count by
+        their content.
     """
-    d = study.model_dump(mode="json", exclude={"name", "description", "optimizer", "storage", "output"})
+    from ..presets import PRESETS
+    from .problem import EVALUATION_VERSION
+
+    d = study.model_dump(mode="json", exclude=set(NOT_THE_PROBLEM))
     seed = study.optimizer.seed
-    if d.get("robustness") is not None:
-        d["robustness"]["seed"] = seed if d["robustness"].get("seed") is None else d["robustness"]["seed"]
-    if d.get("holdout") is not None:
-        d["holdout"]["seed"] = seed if d["holdout"].get("seed") is None else d["holdout"]["seed"]
+    for block in ("robustness", "holdout"):
+        if d.get(block) is not None and d[block].get("seed") is None:
+            d[block]["seed"] = seed
+    if base is not None and d["design_space"]["base"] not in PRESETS:
+        geometry = {k: v for k, v in base.to_dict().items() if k not in ("name", "description")}
+        d["design_space"]["base"] = "design file sha256:" + _sha256(json.dumps(geometry, sort_keys=True))
+    if tables and d.get("assistance") is not None:
+        d["assistance"]["tables"] = {g: ("table sha256:" + _sha256(*map(_array_bytes, tables[g])) if g in tables
+                                         else p) for g, p in d["assistance"]["tables"].items()}
+    if gaits:                                   # the files count by what was read from them (wearers_data)
+        for f in (d.get("population") or {}).get("files") or []:
+            for k in ("paths", "grf", "moments"):
+                f.pop(k, None)
+    fields = {"evaluation_version": EVALUATION_VERSION}
+    _flatten(d, "", fields)
     if gaits:
-        d["wearers"] = {g: [f"{r.dataset}/{r.subject_id}" for r in gs.subjects.itertuples()]
-                        for g, gs in sorted(gaits.items())}
-    text = json.dumps(d, sort_keys=True, separators=(",", ":"))
-    return hashlib.sha256(text.encode()).hexdigest()
+        data = []
+        for g, gs in sorted(gaits.items()):
+            sub = gs.subjects
+            ids = [f"{ds}/{sid}" for ds, sid in zip(sub["dataset"] if "dataset" in sub else ["own"] * len(sub),
+                                                    sub["subject_id"])]
+            fields[f"wearers.{g}"] = (ids if len(ids) <= MAX_LISTED_WEARERS
+                                      else f"{len(ids)} wearers, sha256:{_sha256(json.dumps(ids))}")
+            arrays = [gs.phase, gs.angles, gs.duration_s, gs.height_m, gs.mass_kg]
+            if gs.moments_per_kg is not None:
+                arrays.append(gs.moments_per_kg)
+            data += [g.encode()] + [_array_bytes(a) for a in arrays]
+        fields["wearers_data"] = "sha256:" + _sha256(*data)
+    text = json.dumps(fields, sort_keys=True, separators=(",", ":"))
+    return Fingerprint(hashlib.sha256(text.encode()).hexdigest(), fields)
+
+
+def problem_digest(study, gaits: dict | None = None, *, base=None, tables: dict | None = None) -> str:
+    """SHA-256 (hex) of what defines a study's problem: :func:`problem_fingerprint`'s digest."""
+    return problem_fingerprint(study, gaits, base=base, tables=tables).digest
+
+
+_MISSING = object()
+
+
+def _shown(v, limit: int = 60) -> str:
+    text = "(not set)" if v is _MISSING else json.dumps(v, ensure_ascii=False)
+    return text if len(text) <= limit else text[:limit - 1] + "…"
+
+
+def first_difference(old: dict, new: dict) -> tuple[str, str] | None:
+    """(field, "old → new") of the first field (in ``new``'s order, then ``old``'s) whose value differs
+    between two :attr:`Fingerprint.fields`, or None when none does."""
+    for key in list(new) + [k for k in old if k not in new]:
+        a, b = old.get(key, _MISSING), new.get(key, _MISSING)
+        if a == b:
+            continue
+        if isinstance(a, list) and isinstance(b, list) and key.startswith("wearers."):
+            gone, added = [w for w in a if w not in b], [w for w in b if w not in a]
+            said = [f"{len(a)} → {len(b)} wearers"]
+            if gone:
+                said.append(f"without {', '.join(gone[:3])}" + (f" and {len(gone) - 3} more" if len(gone) > 3 else ""))
+            if added:
+                said.append(f"with {', '.join(added[:3])}" + (f" and {len(added) - 3} more" if len(added) > 3 else ""))
+            return key, ", ".join(said) if len(said) > 1 else "the same wearers in another order"
+        return key, f"{_shown(a)} → {_shown(b)}"
+    return None
 
 
 @dataclass(frozen=True)

@@ -94,9 +94,30 @@ def search_space(problem, operators: str = "exodesign") -> Space:
                  aggregates=getattr(problem, "objective_aggregates", None))
 
 
+#: What may change between the sessions and workers of one stored study (refusals say it).
+MAY_CHANGE = "budget, time limit and workers may change on resume; start a new run for another problem"
+
+
+def problem_identity(problem) -> dict | None:
+    """The problem's fingerprint as stored (``{"digest", "fields"}``,
+    :func:`exodesign.optimize.fronts.problem_fingerprint` of the study and the searched wearers the
+    problem was built from), or None for a problem without a study (a test problem)."""
+    from .fronts import problem_fingerprint
+
+    study, gaits = getattr(problem, "study", None), getattr(problem, "gaits", None)
+    if study is None or gaits is None:
+        return None
+    space = getattr(problem, "space", None)
+    return problem_fingerprint(study, {g: gd.gaitset for g, gd in gaits.items()}, base=getattr(space, "base", None),
+                               tables=getattr(problem, "assist_tables", None)).to_json()
+
+
 def space_signature(problem) -> dict:
+    """The stored study's ``exodesign`` user attr (the runner and the workers add the search's
+    settings): design space, objectives, constraints and, under ``problem``, the problem's
+    fingerprint (:func:`problem_identity`)."""
     space = problem.space
-    return {
+    signature = {
         "format": RUN_FORMAT,
         "objectives": list(problem.objective_names),
         "constraints": list(problem.constraint_names),
@@ -104,10 +125,19 @@ def space_signature(problem) -> dict:
         "bounds_m": np.asarray(space.bounds, float).tolist(),
         "sizes": {n: list(c) for n, (_, c) in zip(space.size_names, space.size_choices)},
     }
+    identity = problem_identity(problem)
+    if identity is not None:
+        signature["problem"] = identity
+    return signature
 
 
 def check_signature(persistent, signature, n_obj, url) -> None:
-    """Refuse to continue a stored study whose design space, objectives or mode changed."""
+    """Refuse to continue (resume, or join as a worker) a stored study whose problem, design space,
+    objectives or search settings changed: one line naming the first differing field.
+
+    The problem is compared by its fingerprint (``signature["problem"]``, :func:`problem_identity`);
+    a study stored by an exodesign without one (before the fingerprint) is refused: its record
+    cannot tell whether limits, margins, fit draws or wearers are the same."""
     if len(persistent.directions) != n_obj or any(d != optuna.study.StudyDirection.MINIMIZE
                                                   for d in persistent.directions):
         raise StorageError(f"storage {shown_url(url)}: study {persistent.study_name!r} has {len(persistent.directions)} "
@@ -115,6 +145,21 @@ def check_signature(persistent, signature, n_obj, url) -> None:
     stored = persistent.user_attrs.get("exodesign")
     if stored is None:
         raise StorageError(f"storage {shown_url(url)}: study {persistent.study_name!r} was not written by exodesign")
+    mine = signature.get("problem")
+    if mine is not None and not isinstance(stored.get("problem"), dict):
+        raise StorageError(f"cannot continue study {persistent.study_name!r} in {shown_url(url)}: it was stored by an "
+                           "older exodesign, which did not record the problem's identity (limits, margins, fit draws, "
+                           "wearers), so it cannot be continued; start a new run (another --out or study name)")
+    if mine is not None:
+        from .fronts import first_difference
+
+        # before the space below: the study field that changed is the cause, a changed space its consequence.
+        # Value by value (the digest would also tell a 1 from a 1.0)
+        differs = first_difference(stored["problem"].get("fields") or {}, mine["fields"])
+        if differs is not None:
+            key, change = differs
+            raise StorageError(f"cannot continue study {persistent.study_name!r} in {shown_url(url)}: this is another "
+                               f"problem than the one stored, {key}: {change}; {MAY_CHANGE}")
     for key in ("objectives", "constraints", "variables", "sizes", "algorithm", "operators", "population_size"):
         if stored.get(key) != signature.get(key):
             raise StorageError(f"cannot resume study {persistent.study_name!r}: its {key} changed since the run "

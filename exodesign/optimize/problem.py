@@ -58,6 +58,13 @@ if TYPE_CHECKING:
     from ..gait.population import GaitSet
 
 
+#: The version of what a design evaluates to. Part of every problem's fingerprint
+#: (:func:`exodesign.optimize.fronts.problem_fingerprint`): a stored run refuses to be resumed or
+#: joined by code of another version, and a reference front stops applying. CHANGE IT when a code
+#: change changes what a design evaluates to (objectives, constraints, sizing, the wearers'
+#: processing, the fit draws) — then recompute the digests of ``exodesign/data/fronts/*.json``.
+EVALUATION_VERSION = "2026.12-robust-sizing"
+
 #: Objectives made of per-muscle parts: the largest part (a peak over the muscles) or their sum.
 MUSCLE_AGGREGATE = {"walking_velocity": "max", "running_velocity": "max", "volume": "sum"}
 

@@ -7,17 +7,27 @@ is refused: a run never deletes or replaces a file it did not write. Inside ``de
 over into the new folder (:func:`is_run_design_file`, :func:`is_run_figure_file`, given to
 ``files.atomic_directory`` as ``ours``). :class:`RunFolder` names and reads every file of
 a run folder.
+
+Links: every file a run writes, replaces or removes is an entry of the run folder itself, never
+reached through a symbolic link. A link where a run keeps its own file or folder (``designs/``,
+``figures/``, ``study.journal``, ``metadata.json``, ``report.md``, … and, in a sweep folder, its
+height run folders) is refused in one line naming it (:func:`refuse_links`, :func:`refuse_sweep_links`)
+before anything is written or removed; only optuna's journal lock ``study.journal.lock`` is a
+link by design. The run folder itself may be a link (the folder the user named).
 """
 from __future__ import annotations
 
+import os
 import re
+from contextlib import contextmanager
 from pathlib import Path
 
 import yaml
 
 from ..errors import InputError
 from ..files import read_json, write_text
-from .storage import is_journal_url, journal_url, open_storage, recorded_storage_url, shown_url, stored_url
+from .storage import (RunFolderLock, StorageError, is_journal_url, is_shared_url, journal_path_of, journal_url,
+                      mask_secrets, open_storage, recorded_storage_url, shown_url, stored_url)
 
 #: Files a run writes at the top of its folder (besides ``designs/`` and ``figures/``).
 RUN_FILES = ("study.journal", "study.journal.lock", "run.json", "study.resolved.yaml", "metadata.json",
@@ -86,6 +96,51 @@ def _json_key(path: Path, key: str) -> str | None:
     return str(value) if value else None
 
 
+#: Run files that are symbolic links by design (optuna's journal lock is a link to the journal).
+LINKS_BY_DESIGN = ("study.journal.lock",)
+
+
+def _first_link(folder: Path, names, inner=None) -> Path | None:
+    """The first entry of ``folder`` named in ``names`` (or matched by ``names(name)``) that is a
+    symbolic link; ``inner``: {subfolder: check(name)} whose matching entries are looked at too."""
+    try:
+        entries = sorted(folder.iterdir()) if folder.is_dir() else []
+    except OSError:
+        return None
+    for p in entries:
+        if p.is_symlink() and (names(p.name) if callable(names) else p.name in names):
+            return p
+    for sub, check in (inner or {}).items():
+        d = folder / sub
+        if d.is_dir() and not d.is_symlink():
+            link = next((q for q in sorted(d.iterdir()) if q.is_symlink() and check(q.name)), None)
+            if link is not None:
+                return link
+    return None
+
+
+def _link_error(link: Path, field: str | None, what: str) -> InputError:
+    try:
+        target = os.readlink(link)
+    except OSError:
+        target = "?"
+    kind = "folder" if link.name in ("designs", "figures") or _HEIGHT.match(link.name) else "file"
+    return InputError(str(link), None, f"is a symbolic link (to {target}) where {what} keeps its own {kind}; "
+                                       "exodesign never writes or removes through a link: remove the link"
+                                       + ("" if field is None else f" or choose another {field} folder"))
+
+
+def refuse_links(run_dir, field: str | None = "--out") -> None:
+    """Refuse (one-line :class:`~exodesign.errors.InputError` naming the link) a run folder in which a
+    symbolic link stands where a run keeps its own file or folder: a name of :data:`RUN_FILES`
+    (but :data:`LINKS_BY_DESIGN`), ``designs/``, ``figures/``, or a run-named file inside them."""
+    run_dir = Path(run_dir)
+    names = set(RUN_FILES).difference(LINKS_BY_DESIGN) | {"designs", "figures"}
+    link = _first_link(run_dir, names, {"designs": is_run_design_file, "figures": is_run_figure_file})
+    if link is not None:
+        raise _link_error(link, field, "a run")
+
+
 def _entries(folder: Path, field: str) -> list[Path]:
     """The entries of an output folder ([] if it does not exist); a file in its place is refused."""
     if not folder.exists():
@@ -103,6 +158,7 @@ def check_run_folder(run_dir, study_name: str, *, resume: bool = False, overwrit
     entries = _entries(run_dir, field)
     if not entries:
         return
+    refuse_links(run_dir, field)
     owner = run_folder_study(run_dir)
     if owner is None:
         foreign = next((_first_foreign(p) for p in entries if not _is_ours(p)), entries[0].name)
@@ -135,25 +191,59 @@ def started_but_empty(run_dir, study_name: str) -> bool:
             and (not journal.exists() or journal.stat().st_size == 0))
 
 
-def clear_run_folder(run_dir) -> list[str]:
-    """Remove the files a run wrote (for ``--overwrite``); everything else stays. Returns what went."""
+def clear_run_folder(run_dir, field: str = "--out") -> list[str]:
+    """Remove the files a run wrote (for ``--overwrite``); everything else stays. Returns what went.
+
+    Works on the entries themselves, never through a link: a link where a run keeps its own file
+    or folder is refused first (:func:`refuse_links`; nothing is removed), optuna's lock link is
+    removed as a link."""
     run_dir = Path(run_dir)
+    refuse_links(run_dir, field)
     gone = []
     for name in RUN_FILES:
         p = run_dir / name
-        if p.is_file():
+        if p.is_symlink() or p.is_file():       # is_symlink: the link itself (LINKS_BY_DESIGN), not its target
             p.unlink()
             gone.append(name)
     for sub, check in (("designs", is_run_design_file), ("figures", is_run_figure_file)):
         folder = run_dir / sub
-        if folder.is_dir():
+        if folder.is_dir() and not folder.is_symlink():
             for p in folder.iterdir():
-                if p.is_file() and check(p.name):
+                if p.is_file() and not p.is_symlink() and check(p.name):
                     p.unlink()
                     gone.append(f"{sub}/{p.name}")
             if not any(folder.iterdir()):
                 folder.rmdir()
     return gone
+
+
+@contextmanager
+def idle_run_folder(run_dir, then: str):
+    """Hold the run folder's lock (:class:`~exodesign.optimize.storage.RunFolderLock`, exclusive)
+    while the caller rewrites or clears the folder. While a run (or its workers) searches in it:
+    one-line :class:`~exodesign.optimize.storage.StorageError` naming the process that holds the
+    lock (pid and host, from ``/proc/locks``) and ``then``, what to do instead. A folder that does
+    not exist is not created (nothing to hold)."""
+    import socket
+
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        yield
+        return
+    lock = RunFolderLock(run_dir)
+    try:
+        lock.acquire()
+    except StorageError as e:
+        if "is using this run folder" not in str(e):     # not busy: the folder cannot be opened (its own line)
+            raise
+        pids = RunFolderLock.holders(run_dir)
+        who = (f"process{'es' if len(pids) > 1 else ''} {', '.join(map(str, pids))} on host {socket.gethostname()} "
+               f"hold{'' if len(pids) > 1 else 's'} its lock" if pids else "another process holds its lock")
+        raise StorageError(f"{run_dir}: a run is still searching in this folder ({who}); {then}") from None
+    try:
+        yield
+    finally:
+        lock.release()
 
 
 #: Files a sweep writes at the top of its folder (besides its height run folders, ``designs/``
@@ -170,6 +260,7 @@ def check_sweep_folder(out, study_name: str, field: str = "--out") -> None:
     entries = _entries(out, field)
     if not entries:
         return
+    refuse_sweep_links(out, field)
     summary = out / "sweep.json"
     heights = [p for p in entries if p.is_dir() and _HEIGHT.match(p.name) and run_folder_study(p) is not None]
     if not summary.is_file() and not heights:
@@ -181,6 +272,25 @@ def check_sweep_folder(out, study_name: str, field: str = "--out") -> None:
     if owner and owner != study_name:
         raise InputError(str(out), field, f"holds a sweep of study {owner!r}, not {study_name!r}; choose "
                                               "another folder")
+
+
+def _is_sweep_name(name: str) -> bool:
+    return (name in SWEEP_FILES or name in ("designs", "figures") or bool(_HEIGHT.match(name))
+            or bool(re.match(r"^sizes_\w+\.csv$", name)))
+
+
+def refuse_sweep_links(out, field: str = "--out") -> None:
+    """Refuse (one-line InputError naming the link) a sweep folder in which a symbolic link stands
+    where a sweep keeps its own file or folder (:data:`SWEEP_FILES`, ``sizes_<rule>.csv``,
+    ``designs/``, ``figures/``, a height run folder ``h<cm>``), or a height run folder holding one
+    (:func:`refuse_links`)."""
+    out = Path(out)
+    link = _first_link(out, _is_sweep_name)
+    if link is not None:
+        raise _link_error(link, field, "a sweep")
+    for p in sorted(out.iterdir()) if out.is_dir() else []:
+        if _HEIGHT.match(p.name) and p.is_dir() and not p.is_symlink():
+            refuse_links(p, field)
 
 
 def resolved_study_dict(study, study_dir=None) -> dict:
@@ -323,25 +433,26 @@ class RunFolder:
                                  "no storage URL in metadata.json/run.json and not exactly one journal file in the folder")
             storage_url = str(found[0])
         url = str(storage_url)
-        if "://" in url and not url.startswith(("journal:", "file:")):
+        # the grammar of storage.py (is_shared_url, journal_path_of; shown_url in messages), plus
+        # ``file:PATH`` and plain paths for journal files
+        if is_shared_url(url) and not url.startswith("file:"):
             if url.startswith("sqlite:///") and not url.startswith("sqlite:////"):
                 rel = url[len("sqlite:///"):]
                 if not Path(rel).exists() and (run_dir / rel).exists():
                     url = f"sqlite:///{(run_dir / rel).resolve()}"
             return url
-        path = url
-        for pre in ("journal:", "file:"):
-            if path.startswith(pre):
-                path = path[len(pre):]
-                if path.startswith("//"):
-                    path = path[2:]
+        path = str(journal_path_of(url)) if is_journal_url(url) else url
+        if path.startswith("file:"):
+            path = path[len("file:"):]
+        if path.startswith("//"):
+            path = path[2:]
         p = Path(path)
         if not p.is_absolute():
             p = p if p.exists() and not (run_dir / p).exists() else run_dir / p
         if not p.is_file() and (run_dir / p.name).is_file():
             p = run_dir / p.name
         if not p.is_file():
-            raise InputError(str(p), "storage_url", "journal file not found")
+            raise InputError(shown_url(str(p)), "storage_url", "journal file not found")
         return journal_url(p.resolve())
 
     def open_storage(self, storage_url=None):
@@ -358,7 +469,7 @@ class RunFolder:
         try:
             names = optuna.study.get_all_study_names(storage)
         except Exception as e:  # noqa: BLE001 — unreachable server, missing password, missing driver
-            why = (str(e).strip().splitlines() or [type(e).__name__])[0][:200]
+            why = mask_secrets((str(e).strip().splitlines() or [type(e).__name__])[0], storage_url)[:200]
             raise InputError(str(self.run_file), "storage_url",
                              f"cannot open {shown_url(str(storage_url))} ({why}); the run folder records no password: "
                              "give it in PGPASSWORD or a password file (~/.pgpass)") from None

@@ -125,7 +125,8 @@ def run_study(study, problem, run_dir, *, storage_url=None, resume: bool = False
     ------
     StorageError
         The folder/storage already holds a run (fresh) or holds none (resume), the folder is in
-        use by another run, or the study's design space changed since the run started.
+        use by another run, or the study is another problem than the stored one (its fingerprint,
+        :func:`~.loop.check_signature`) or has another design space or search settings.
     """
     t0 = time.perf_counter()
     started_at = now()
@@ -141,7 +142,7 @@ def run_study(study, problem, run_dir, *, storage_url=None, resume: bool = False
     n_obj = len(problem.objective_names)
     ref = study_reference_point(study)
     space = search_space(problem, opt.operators)
-    signature = space_signature(problem)
+    signature = space_signature(problem)      # with the problem's fingerprint (loop.problem_identity)
     signature.update(algorithm=opt.algorithm, operators=opt.operators, population_size=pop_size, seed=base_seed)
     if opt.deterministic:
         raise ValueError("the deterministic mode runs through exodesign.optimize.workers.run_workers")
@@ -206,7 +207,7 @@ def run_study(study, problem, run_dir, *, storage_url=None, resume: bool = False
         write_run_json(run_dir, info)
         logger.info("%s: %s study %r, %s, population %d, %d trial(s) so far, budget %s trials / %s s, storage %s",
                     run_dir, "resuming" if resume else "starting", name, opt.algorithm, pop_size, n_done,
-                    budget, time_budget, url)
+                    budget, time_budget, shown_url(url))
 
         # ---- the generation loop (exodesign.optimize.loop) ----------------------------------
         store = LocalStore(handle, persistent, url, name, len(old))

@@ -41,14 +41,17 @@ from __future__ import annotations
 import contextlib
 import errno
 import fcntl
+import functools
 import json
 import logging
 import os
+import re
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+from urllib.parse import unquote, unquote_plus
 
 import optuna
 from optuna.storages import BaseStorage, JournalStorage
@@ -100,10 +103,15 @@ class BatchedJournalFileBackend(BaseJournalBackend):
         self.n_appends = 0                       # physical appends (one fsync each)
         self.notes: list[str] = []               # repairs done while writing (partial tails)
         self._poisoned: str | None = None        # a batch the storage above already replayed was not written
+        self.last_decoded = 0                    # the line (0-based) of the last record handed to the replay
 
     @property
     def file_path(self) -> str:
         return self._file_path
+
+    def offset_of(self, line: int) -> int:
+        """The byte offset of a (0-based) line read so far."""
+        return self._offsets.get(line, 0)
 
     # reading ------------------------------------------------------------------------------
     def _read_file(self, log_number_from: int, decode: bool = True) -> Iterator[dict[str, Any]]:
@@ -124,9 +132,10 @@ class BatchedJournalFileBackend(BaseJournalBackend):
                         log = json.loads(line)
                     except ValueError as e:
                         raise JournalCorruptError(self._file_path, number, self._offsets[number], e) from None
-                    if not isinstance(log, dict) or "op_code" not in log:
-                        raise JournalCorruptError(self._file_path, number, self._offsets[number],
-                                                  "not an optuna journal record")
+                    problem = journal_record_problem(log)
+                    if problem is not None:
+                        raise JournalCorruptError(self._file_path, number, self._offsets[number], problem)
+                    self.last_decoded = number
                     yield log
 
     def _catch_up(self) -> None:
@@ -333,11 +342,164 @@ class JournalCorruptError(StorageError):
 
     def __init__(self, path, index: int, offset: int, reason):
         self.path, self.index, self.offset = str(path), index, offset
+        if index == 0:       # no journal at all (a text file), or its first record — the study's creation — lost
+            super().__init__(
+                f"{path}: line 1 (byte 0) is not a journal record ({reason}): not an optuna journal file, or one "
+                "whose first record (the study's creation) is damaged, which no salvage recovers. Nothing was "
+                "changed. Give another storage file, or restore this one from a backup")
+            return
         super().__init__(
             f"{path}: line {index + 1} (byte {offset}) is not a journal record ({reason}): the file is damaged and "
             f"cannot be replayed past it. Nothing was changed. Recover with "
             f"`python -m exodesign.optimize.storage salvage {path}` (keeps every readable record, moves the "
             f"damaged file aside as {Path(path).name}.damaged-<time>), then resume")
+
+
+def _is_int(v) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _is_iso_time(v) -> bool:
+    from datetime import datetime
+
+    if not isinstance(v, str):
+        return False
+    try:
+        datetime.fromisoformat(v)
+    except ValueError:
+        return False
+    return True
+
+
+@functools.lru_cache(maxsize=4096)
+def _distribution(js: str):
+    """optuna's distribution of a JSON text, or None (cached: a run repeats the same few)."""
+    from optuna.distributions import json_to_distribution
+
+    try:
+        return json_to_distribution(js)
+    except Exception:  # noqa: BLE001 — not JSON, an unknown type, bad bounds
+        return None
+
+
+#: optuna's ``JournalOperation`` codes (``optuna/storages/journal/_storage.py``) → what their replay reads.
+_STUDY_OPS = {1: (), 2: ("user_attr",), 3: ("system_attr",)}
+_TRIAL_ATTR_OPS = {8: "user_attr", 9: "system_attr"}
+_STATES = range(5)          # optuna.trial.TrialState: RUNNING, COMPLETE, PRUNED, FAIL, WAITING
+_DIRECTIONS = range(3)      # optuna.study.StudyDirection: NOT_SET, MINIMIZE, MAXIMIZE
+
+
+def _values_problem(log, key: str) -> str | None:
+    v = log[key]
+    if v is None or (isinstance(v, list) and all(x is None or _is_number(x) for x in v)):
+        return None
+    return f"'{key}' is not a list of numbers"
+
+
+def _params_problem(log) -> str | None:
+    dists = log.get("distributions", {})
+    if not isinstance(dists, dict):
+        return "'distributions' is not a mapping"
+    parsed = {}
+    for name, js in dists.items():
+        d = _distribution(js) if isinstance(js, str) else None
+        if d is None:
+            return f"the distribution of {name!r} is not an optuna distribution"
+        parsed[name] = d
+    params = log.get("params", {})
+    if not isinstance(params, dict):
+        return "'params' is not a mapping"
+    for name, value in params.items():
+        d = parsed.get(name)
+        if d is None:
+            return f"parameter {name!r} has no distribution"
+        if not _is_number(value):
+            return f"parameter {name!r} is not a number"
+        choices = getattr(d, "choices", None)
+        if choices is not None and not (float(value).is_integer() and 0 <= value < len(choices)):
+            return f"parameter {name!r} is not one of its {len(choices)} choices"
+    return None
+
+
+def journal_record_problem(log) -> str | None:
+    """Why optuna's ``JournalStorage`` cannot replay this journal record, or None if it can.
+
+    Checks every field the replay of its ``op_code`` reads (optuna 5's ``JournalOperation``:
+    0 create study, 1 delete study, 2/3 study user/system attr, 4 create trial, 5 trial param,
+    6 trial state and values, 7 intermediate value, 8/9 trial user/system attr, 10 discard
+    trials) for presence and type — a line that is JSON but not a whole record (``{"op_code": 4}``)
+    would otherwise end the replay in a ``KeyError``. Cheap: distributions are parsed once per text."""
+    if not isinstance(log, dict):
+        return "not a JSON object"
+    op = log.get("op_code")
+    if not _is_int(op) or not 0 <= op <= 10:
+        return "no op_code 0-10" if op is None else f"unknown op_code {op!r}"
+    if op == 10:
+        return None
+    missing = [k for k in ("worker_id",) if not isinstance(log.get(k), str)]
+    if op == 0:
+        if not isinstance(log.get("study_name"), str):
+            return "op_code 0 (create study) without a study_name"
+        dirs = log.get("directions")
+        if not isinstance(dirs, list) or not dirs or not all(_is_int(d) and d in _DIRECTIONS for d in dirs):
+            return "op_code 0 (create study) without valid directions"
+    elif op in _STUDY_OPS or op == 4:
+        if not _is_int(log.get("study_id")):
+            missing.append("study_id")
+        for key in _STUDY_OPS.get(op, ()):
+            if not (isinstance(log.get(key), dict) and len(log[key]) == 1):
+                return f"op_code {op}: '{key}' is not a mapping of one attribute"
+    else:
+        if not _is_int(log.get("trial_id")):
+            missing.append("trial_id")
+    if missing:
+        return f"op_code {op} record without {' and '.join(repr(k) for k in missing)}"
+    if op == 4:
+        if "datetime_start" not in log or not (log["datetime_start"] is None or _is_iso_time(log["datetime_start"])):
+            return "op_code 4 (create trial) without a datetime_start (an ISO time or null)"
+        if "datetime_complete" in log and not _is_iso_time(log["datetime_complete"]):
+            return "op_code 4 (create trial): datetime_complete is not an ISO time"
+        if "state" in log and not (_is_int(log["state"]) and log["state"] in _STATES):
+            return "op_code 4 (create trial): unknown state"
+        for key in ("user_attrs", "system_attrs", "intermediate_values"):
+            if key in log and not isinstance(log[key], dict):
+                return f"op_code 4 (create trial): '{key}' is not a mapping"
+        for k in log.get("intermediate_values", {}):
+            if not str(k).lstrip("-").isdigit():
+                return "op_code 4 (create trial): an intermediate value's step is not an integer"
+        if "values" in log and (problem := _values_problem(log, "values")):
+            return f"op_code 4 (create trial): {problem}"
+        if log.get("value") is not None and not _is_number(log["value"]):
+            return "op_code 4 (create trial): 'value' is not a number"
+        if (problem := _params_problem(log)) is not None:
+            return f"op_code 4 (create trial): {problem}"
+    elif op == 5:
+        if not isinstance(log.get("param_name"), str) or not _is_number(log.get("param_value_internal")):
+            return "op_code 5 (trial param) without a param_name and a numeric param_value_internal"
+        if not isinstance(log.get("distribution"), str) or _distribution(log["distribution"]) is None:
+            return "op_code 5 (trial param) without a valid distribution"
+    elif op == 6:
+        state = log.get("state")
+        if not (_is_int(state) and state in _STATES):
+            return "op_code 6 (trial state) without a valid state"
+        if "values" not in log or (problem := _values_problem(log, "values")):
+            return f"op_code 6 (trial state): {problem or 'no values (a list or null)'}"
+        if state == 0 and not _is_iso_time(log.get("datetime_start")):
+            return "op_code 6 (trial state RUNNING) without a datetime_start"
+        if state in (1, 2, 3) and not _is_iso_time(log.get("datetime_complete")):
+            return "op_code 6 (trial state finished) without a datetime_complete"
+    elif op == 7:
+        if not _is_int(log.get("step")) or "intermediate_value" not in log:
+            return "op_code 7 (intermediate value) without an integer step and an intermediate_value"
+    elif op in _TRIAL_ATTR_OPS:
+        key = _TRIAL_ATTR_OPS[op]
+        if not (isinstance(log.get(key), dict) and len(log[key]) == 1):
+            return f"op_code {op}: '{key}' is not a mapping of one attribute"
+    return None
 
 
 class SharedJournalLock:
@@ -419,7 +581,8 @@ class SharedJournalLock:
 
 
 def salvage_journal(path, *, keep_damaged: bool = True) -> dict:
-    """Recover a damaged journal: keep every readable record, drop the damaged lines.
+    """Recover a damaged journal: keep every record optuna can replay, drop the damaged lines (not
+    JSON, or JSON but not a whole record: :func:`journal_record_problem`).
 
     The original is kept as ``<name>.damaged-<UTC time>`` (unless ``keep_damaged=False``), the new
     file is written next to it and renamed over the journal (atomic). exodesign writes each trial
@@ -437,7 +600,7 @@ def salvage_journal(path, *, keep_damaged: bool = True) -> dict:
     for i, raw in enumerate(whole):
         try:
             log = json.loads(raw)
-            ok = isinstance(log, dict) and "op_code" in log
+            ok = journal_record_problem(log) is None       # a record optuna can replay
         except ValueError:
             ok = False
         if not ok:
@@ -581,35 +744,132 @@ def is_shared_url(url) -> bool:
     return isinstance(url, str) and "://" in url and not is_journal_url(url)
 
 
-def shown_url(url) -> str:
-    """A storage URL for messages and logs: the password (if any) masked."""
-    if not is_shared_url(url):
-        return str(url)
-    try:
-        from sqlalchemy.engine import make_url
+#: Connection parameters whose value is a secret or names a file of secrets, matched in any case:
+#: libpq's ``password``, ``passfile`` (a path to a password file), ``sslpassword`` (of the client
+#: key) and ``oauth_client_secret`` (PostgreSQL 18, "Parameter Key Words"), and ``passwd`` (the
+#: MySQL drivers' alias of password).
+SECRET_URL_PARAMETERS = frozenset({"password", "passfile", "sslpassword", "oauth_client_secret", "passwd"})
+#: What a masked secret is shown as.
+SECRET_MASK = "***"
+#: ``scheme://[user[:password]@]`` as sqlalchemy's ``make_url`` reads it (the password runs to the next ``@``).
+_URL_HEAD = re.compile(r"^(?P<scheme>[\w+.-]+://)(?:(?P<user>[^:/]*)(?::(?P<password>[^@]*))?@)?")
+#: ``key = value`` of a libpq keyword/value connection string (``host=db password='x y'``).
+_CONNINFO_SECRET = re.compile(r"(?i)(?<![\w.])(" + "|".join(sorted(SECRET_URL_PARAMETERS)) +
+                              r")(\s*=\s*)('(?:[^'\\]|\\.)*'|[^\s]*)")
 
-        return make_url(url).render_as_string(hide_password=True)
-    except Exception:  # noqa: BLE001
-        return str(url)
+
+def _url_parts(url: str):
+    """(scheme + user, has a userinfo, its password or None, host/port/database, has a query, query
+    items [(separator, lower-case key, item)]) of a storage URL, split the way sqlalchemy's
+    ``make_url`` reads it (items also split at ``;``); an ``@`` left in the host part (an unencoded
+    ``@`` of the password) still counts as the password's. None if it is no ``scheme://`` URL."""
+    m = _URL_HEAD.match(url)
+    if m is None:
+        return None
+    rest = url[m.end():]
+    password = m.group("password")
+    if m.group("user") is not None:
+        host_part = re.split(r"[/?]", rest, maxsplit=1)[0]
+        if "@" in host_part:                        # postgresql://u:p@ss@host/db: the password is p@ss
+            cut = host_part.rindex("@") + 1
+            if password is not None:
+                password = password + "@" + host_part[:cut - 1]
+            rest = rest[cut:]
+    head = m.group("scheme") + ("" if m.group("user") is None else m.group("user"))
+    q = rest.find("?")
+    middle, query = (rest, None) if q < 0 else (rest[:q], rest[q + 1:])
+    items = []
+    if query is not None:
+        pieces = re.split(r"([&;])", query)
+        for i, item in enumerate(pieces[0::2]):
+            key = unquote_plus(item.split("=", 1)[0]).strip().lower()
+            items.append(("" if i == 0 else pieces[2 * i - 1], key, item))
+    return head, m.group("user") is not None, password, middle, query is not None, items
+
+
+def mask_storage_url(url, *, drop: bool = False):
+    """A storage URL with every password-bearing part masked (``***``) or, with ``drop``, removed.
+
+    The one place the URL grammar's secrets are known (see :data:`SECRET_URL_PARAMETERS`): the
+    password of the userinfo (``postgresql://user:PASSWORD@host/db``) and the value of every secret
+    query parameter (``?password=…``, ``&PASSWORD=…``, ``passfile=…``, ``sslpassword=…``, in any
+    position and case), and of a libpq keyword/value string (``host=db password=…``). ``journal:``
+    paths are left as they are. ``drop=True`` is the form that may be written down (run.json,
+    metadata, report, study attributes): the secret parts are gone, so reconnecting takes the
+    password from ``PGPASSWORD`` or a password file (``~/.pgpass``, ``PGPASSFILE``), which libpq
+    reads; ``drop=False`` is the form for messages and logs."""
+    if not isinstance(url, str):
+        return url if drop or url is None else str(url)
+    if is_journal_url(url):
+        return url
+    parts = _url_parts(url) if "://" in url else None
+    if parts is None:
+        return _CONNINFO_SECRET.sub(lambda m: "" if drop else m.group(1) + m.group(2) + SECRET_MASK, url)
+    head, has_user, password, middle, has_query, items = parts
+    out = head
+    if password is not None and not drop:
+        out += ":" + SECRET_MASK
+    if has_user:
+        out += "@"
+    out += middle
+    kept = []
+    for sep, key, item in items:
+        if key in SECRET_URL_PARAMETERS:
+            if drop:
+                continue
+            if "=" in item:
+                item = item.split("=", 1)[0] + "=" + SECRET_MASK
+        kept.append((sep, item))
+    if kept:
+        out += "?" + kept[0][1] + "".join(sep + item for sep, item in kept[1:])
+    elif has_query and not drop:
+        out += "?"
+    return out
+
+
+def url_secrets(url) -> list[str]:
+    """The secret values a storage URL holds (as written and percent-decoded), longest first: what
+    :func:`mask_secrets` takes out of a driver's message."""
+    if not isinstance(url, str) or is_journal_url(url):
+        return []
+    found = []
+    parts = _url_parts(url) if "://" in url else None
+    if parts is None:
+        found += [m.group(3).strip("'") for m in _CONNINFO_SECRET.finditer(url)]
+    else:
+        _, _, password, _, _, items = parts
+        found += [] if password is None else [password]
+        found += [item.split("=", 1)[1] for _, key, item in items if key in SECRET_URL_PARAMETERS and "=" in item]
+    out = set()
+    for v in found:
+        out |= {v, unquote(v), unquote_plus(v)}
+    env = os.environ.get("PGPASSWORD")
+    if env:
+        out.add(env)
+    return sorted((v for v in out if len(v) >= 3), key=len, reverse=True)
+
+
+def mask_secrets(text: str, url) -> str:
+    """``text`` (a driver's error message, say) with every secret of ``url`` — and ``PGPASSWORD`` —
+    replaced by ``***``."""
+    text = str(text)
+    for v in url_secrets(url):
+        text = text.replace(v, SECRET_MASK)
+    return text
+
+
+def shown_url(url) -> str:
+    """A storage URL for messages and logs: every secret masked (:func:`mask_storage_url`)."""
+    return mask_storage_url(url)
 
 
 def stored_url(url):
-    """A storage URL as it may be written down (run.json, metadata, report, study attributes): an
-    RDB URL without its password. The password stays with the process that was given it; a later
-    ``exodesign report``/``worker``/``--resume`` gets it from ``--storage`` or, for PostgreSQL,
-    from ``PGPASSWORD`` or a password file (``~/.pgpass``, ``PGPASSFILE``), which libpq reads."""
-    if not is_shared_url(url):
-        return url
-    try:
-        from sqlalchemy.engine import URL, make_url
-
-        u = make_url(url)
-        if u.password is None:
-            return url
-        return URL.create(u.drivername, username=u.username, host=u.host, port=u.port, database=u.database,
-                          query=u.query).render_as_string(hide_password=False)
-    except Exception:  # noqa: BLE001 — not an RDB URL sqlalchemy knows: nothing to strip
-        return url
+    """A storage URL as it may be written down (run.json, metadata, report, study attributes):
+    every secret removed (:func:`mask_storage_url` with ``drop``). The password stays with the
+    process that was given it; a later ``exodesign report``/``worker``/``--resume`` gets it from
+    ``--storage`` or, for PostgreSQL, from ``PGPASSWORD`` or a password file (``~/.pgpass``,
+    ``PGPASSFILE``), which libpq reads."""
+    return mask_storage_url(url, drop=True)
 
 
 def same_storage(a, b) -> bool:
@@ -656,26 +916,108 @@ def open_storage(url, *, prepare: bool = False, shared: bool = False) -> Storage
         return StorageHandle(url, repr(url), "object")
     if is_journal_url(url):
         path = journal_path_of(url)
+        _check_journal_file(url, path)
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
             notes = prepare_journal(path) if prepare else []
             backend = BatchedJournalFileBackend(path, SharedJournalLock(path) if shared else None)
+        except (OSError, ValueError) as e:       # ValueError: a NUL byte in the path
+            raise StorageError(f"storage {url}: cannot open the journal ({getattr(e, 'strerror', None) or e}"
+                               f"{': ' + e.filename if getattr(e, 'filename', None) else ''})") from None
+        try:
             storage = JournalStorage(backend)
         except OSError as e:
             raise StorageError(f"storage {url}: cannot open the journal ({e.strerror or e}"
                                f"{': ' + e.filename if getattr(e, 'filename', None) else ''})") from None
+        except (KeyError, ValueError, TypeError, AssertionError, AttributeError, IndexError) as e:
+            # a record that passed journal_record_problem but that optuna still cannot replay
+            n = backend.last_decoded
+            raise JournalCorruptError(path, n, backend.offset_of(n), f"optuna cannot replay it: "
+                                      f"{type(e).__name__}: {e}") from None
         return StorageHandle(storage, url, "journal", backend, notes)
-    if not isinstance(url, str) or "://" not in url:
-        raise StorageError(f"storage {shown_url(url)!r}: expected an optuna storage URL (sqlite:///…, postgresql://…) "
-                           f"or {JOURNAL_PREFIX}<path>")
+    _check_rdb_url(url)
     try:
         # several workers: a connection dropped by a server restart is replaced, not reused
         kw: dict[str, Any] = {"engine_kwargs": {"pool_pre_ping": True}} if shared and not url.startswith("sqlite") else {}
         rdb = optuna.storages.RDBStorage(url, **kw)
     except Exception as e:  # noqa: BLE001 — bad URL, missing driver, unreachable server
-        why = str(e).strip().splitlines()[0] if str(e).strip() else ""
-        raise StorageError(f"storage {shown_url(url)}: cannot open ({type(e).__name__}: {why})") from None
+        raise _cannot_open(url, e) from None
     return StorageHandle(rdb, url, "rdb")
+
+
+def _check_journal_file(url, path: Path) -> None:
+    """A journal storage is a regular file (or one to create): a device (``/dev/null``), FIFO,
+    socket or folder is refused in one line."""
+    import stat
+
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        return
+    except (OSError, ValueError) as e:
+        raise StorageError(f"storage {url}: cannot open the journal ({getattr(e, 'strerror', None) or e})") from None
+    if not stat.S_ISREG(st.st_mode):
+        kind = "a folder" if stat.S_ISDIR(st.st_mode) else "a device, FIFO or socket"
+        raise StorageError(f"storage {url}: {path} is not a regular file ({kind}); a journal storage is a file "
+                           "of its own (a new or an existing journal)")
+
+
+def _check_rdb_url(url) -> None:
+    if not isinstance(url, str) or "://" not in url:
+        raise StorageError(f"storage {shown_url(url)!r}: expected an optuna storage URL (sqlite:///…, postgresql://…) "
+                           f"or {JOURNAL_PREFIX}<path>")
+
+
+def _cannot_open(url, e: BaseException) -> StorageError:
+    """The one-line error of a storage that does not open (the driver's first line, secrets masked)."""
+    text = str(e).strip()
+    why = mask_secrets(text.splitlines()[0], url) if text else ""
+    return StorageError(f"storage {shown_url(url)}: cannot open ({type(e).__name__}: {why})")
+
+
+def check_storage(url) -> None:
+    """What opening ``url`` for a run checks, creating and writing nothing (``exodesign validate``).
+
+    A journal: a regular file whose every record can be replayed (:class:`JournalCorruptError`
+    otherwise), or no file yet (its folder is the caller's to check). An RDB URL: the database
+    answers (one connection and ``SELECT 1``; an SQLite file that does not exist yet needs its
+    folder). Errors are the one-line :class:`StorageError` of :func:`open_storage`."""
+    if is_journal_url(url):
+        path = journal_path_of(url)
+        _check_journal_file(url, path)
+        if path.exists():
+            try:
+                for _ in BatchedJournalFileBackend(path)._read_file(0):
+                    pass
+            except OSError as e:
+                raise StorageError(f"storage {url}: cannot read the journal ({e.strerror or e})") from None
+        return
+    _check_rdb_url(url)
+    try:
+        import sqlalchemy
+
+        u = sqlalchemy.engine.make_url(url)
+        if u.get_backend_name() == "sqlite":
+            db = u.database
+            if db and db != ":memory:" and not db.startswith("file:") and not Path(db).exists():
+                folder = Path(db).parent
+                if not folder.is_dir():
+                    raise StorageError(f"storage {shown_url(url)}: cannot open (the folder {folder} of the database "
+                                       "file does not exist)")
+                return
+        kw: dict[str, Any] = {}
+        if u.get_backend_name() == "postgresql" and "connect_timeout" not in u.query:
+            kw["connect_args"] = {"connect_timeout": 10}
+        engine = sqlalchemy.create_engine(u, **kw)
+        try:
+            with engine.connect() as c:
+                c.execute(sqlalchemy.text("SELECT 1"))
+        finally:
+            engine.dispose()
+    except StorageError:
+        raise
+    except Exception as e:  # noqa: BLE001 — bad URL, missing driver, unreachable server, bad credentials
+        raise _cannot_open(url, e) from None
 
 
 def study_names(storage: BaseStorage) -> list[str]:
@@ -728,6 +1070,27 @@ class RunFolderLock:
 
     def __exit__(self, *exc):
         self.release()
+
+    @staticmethod
+    def holders(run_dir) -> list[int]:
+        """Process ids on this host that hold a :class:`RunFolderLock` on ``run_dir`` (the lock
+        records nothing itself; read from Linux's ``/proc/locks``, [] where it is not available)."""
+        try:
+            st = os.stat(run_dir)
+            lines = Path("/proc/locks").read_text().splitlines()
+        except OSError:
+            return []
+        dev = f"{os.major(st.st_dev):02x}:{os.minor(st.st_dev):02x}:{st.st_ino}"
+        exact, same_inode = [], []
+        for line in lines:
+            f = line.split()
+            if len(f) < 6 or f[1] != "FLOCK" or not f[4].isdigit():       # "->" lines: waiting, not holding
+                continue
+            if f[5] == dev:
+                exact.append(int(f[4]))
+            elif f[5].rsplit(":", 1)[-1] == str(st.st_ino):
+                same_inode.append(int(f[4]))
+        return sorted(set(exact or same_inode))
 
 
 def read_run_json(run_dir) -> dict | None:
@@ -915,11 +1278,9 @@ RDB_RETRY_S = (0.2, 0.5, 1.0, 2.0, 4.0, 8.0)
 
 
 def _safe_url(storage) -> str:
-    """The storage URL without its password."""
-    try:
-        return storage.engine.url.render_as_string(hide_password=True)
-    except Exception:  # noqa: BLE001
-        return "<rdb>"
+    """The storage URL with its secrets masked (:func:`mask_storage_url`)."""
+    url = getattr(storage, "url", None)
+    return shown_url(url) if isinstance(url, str) else "<rdb>"
 
 
 def _rdb_lock_study(session, study_id: int) -> None:
@@ -1015,11 +1376,12 @@ def rdb_commit(storage, study_id: int, trials: list, budget: int | None, at: int
             # a deadlock, a serialisation failure, a dropped connection or a server restarting:
             # the transaction was rolled back — retry for ≈ 15 s before giving up
             if attempt == len(RDB_RETRY_S):
-                why = str(e.__cause__ or e).strip().splitlines()[0]
+                why = mask_secrets(str(e.__cause__ or e).strip().splitlines()[0], getattr(storage, "url", None))
                 raise StorageError(f"storage {_safe_url(storage)}: cannot store {len(trials)} trial(s) ({why}); "
                                    "they are NOT stored (the transaction was rolled back)") from None
             logger.warning("storage %s: storing %d trial(s) failed (%s); retrying in %.1f s", _safe_url(storage),
-                           len(trials), str(e.__cause__ or e).strip().splitlines()[0], RDB_RETRY_S[attempt])
+                           len(trials), mask_secrets(str(e.__cause__ or e).strip().splitlines()[0],
+                                                     getattr(storage, "url", None)), RDB_RETRY_S[attempt])
             time.sleep(RDB_RETRY_S[attempt])
     raise AssertionError("unreachable")
 
@@ -1180,7 +1542,10 @@ def main(argv=None) -> int:
     except (StorageError, OSError) as e:
         print(f"error: {e}")
         return 2
-    print(f"{args.journal}: kept {res['kept']} record(s), dropped {res['dropped']} (lines {res['dropped_lines'][:20]})"
+    lines = res["dropped_lines"]
+    shown = ", ".join(map(str, lines[:20])) + (f" … ({len(lines) - 20} more)" if len(lines) > 20 else "")
+    print(f"{args.journal}: kept {res['kept']} record(s), dropped {res['dropped']} line(s) that cannot be replayed"
+          + (f" (line {shown})" if lines else "")
           + (f"; the damaged original is {res['backup']}" if res["backup"] else ""))
     return 0
 

@@ -125,7 +125,8 @@ class SharedStudy:
 
 def open_shared_study(study, problem, url, *, create: bool, must_be_new: bool = False, seed=None, trials=None,
                       record_budget: bool = False, workers: int = 1) -> SharedStudy:
-    """Open (or create) the study in a storage several processes share; check its design space.
+    """Open (or create) the study in a storage several processes share; check that it is this problem
+    (its fingerprint, design space and search settings: :func:`~.loop.check_signature`).
 
     ``create``: create it if missing (a race between creators is settled by the storage);
     ``must_be_new``: refuse a study that exists (a fresh ``optimize``). ``record_budget``: store the
@@ -148,7 +149,7 @@ def open_shared_study(study, problem, url, *, create: bool, must_be_new: bool = 
     if not exists and not create:
         raise StorageError(f"nothing to resume: storage {shown_url(url)} holds no study named {name!r}")
     base_seed = int(opt.seed if seed is None else seed)
-    signature = space_signature(problem)
+    signature = space_signature(problem)      # with the problem's fingerprint (also in the deterministic mode)
     signature.update(algorithm=opt.algorithm, operators=opt.operators, population_size=int(opt.population_size),
                      seed=base_seed)
     if opt.deterministic:
@@ -595,7 +596,7 @@ def run_workers(study, problem, run_dir, *, storage_url=None, workers: int = 1, 
     ``workers == 1`` runs the worker in this process.
 
     Raises :class:`StorageError` as :func:`runner.run_study` does (fresh run on an existing one,
-    nothing to resume, changed design space, folder in use by a single-process run), and when the
+    nothing to resume, another problem or design space, folder in use by a single-process run), and when the
     workers all ended before the budget was stored (after writing ``run.json``: ``failed``).
     """
     if workers < 1:

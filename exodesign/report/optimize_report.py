@@ -521,7 +521,10 @@ def _report_md(study, problem, table, sets, least, ev, row_of, rec, hv, check, m
           + "".join(f", {c[k]} {k}" for k in ("pruned", "fail", "running", "waiting") if c.get(k))
           + f", **{c['feasible']} feasible**"
           + (f"; wall time {meta['wall_time_s']:.1f} s" if meta.get("wall_time_s") else "")
-          + f". Seed {meta['seed']}; storage `{meta['storage_url']}` (optuna study `{meta['optuna_study_name']}`).\n\n")
+          + f". Seed {meta['seed']}"
+          + (f" (the run's; the last session was resumed with seed {meta['session_seed']})"
+             if meta.get("session_seed") is not None else "")
+          + f"; storage `{meta['storage_url']}` (optuna study `{meta['optuna_study_name']}`).\n\n")
     if meta.get("command"):
         s += f"Command: `{meta['command']}`\n\n"
     for w in meta["warnings"]:

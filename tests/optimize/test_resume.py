@@ -198,9 +198,9 @@ def test_batched_backend_one_append_per_generation(tmp_path):
     assert len(_read_journal(run / "study.journal")["t"]) == 50
     # the backend itself: a batch is a single physical append
     b = BatchedJournalFileBackend(tmp_path / "j")
-    with b.batch():
-        b.append_logs([{"op_code": 0, "x": 1}])
-        b.append_logs([{"op_code": 0, "x": 2}])
+    with b.batch():            # whole create-study records: the backend replays only what optuna can
+        b.append_logs([{"op_code": 0, "worker_id": "w", "study_name": "a", "directions": [1], "x": 1}])
+        b.append_logs([{"op_code": 0, "worker_id": "w", "study_name": "b", "directions": [1], "x": 2}])
         assert [log["x"] for log in b.read_logs(0)] == [1, 2]
         assert (tmp_path / "j").read_bytes() == b""
     assert b.n_appends == 1 and [log["x"] for log in b.read_logs(1)] == [2]

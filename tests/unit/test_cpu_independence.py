@@ -30,6 +30,14 @@ SCRIPT = textwrap.dedent("""
     for g, gd in problem.gaits.items():
         out[g + "_rates"] = gd.gaitset.rates
         out[g + "_duration"] = np.asarray(gd.gaitset.duration_s, float)
+        # what a run's fingerprint hashes (fronts.problem_fingerprint): workers on other CPUs must agree
+        out[g + "_angles"] = gd.gaitset.angles
+        out[g + "_height"] = np.asarray(gd.gaitset.height_m, float)
+        out[g + "_mass"] = np.asarray(gd.gaitset.mass_kg, float)
+        if gd.gaitset.moments_per_kg is not None:
+            out[g + "_moments"] = gd.gaitset.moments_per_kg
+    from exodesign.optimize.loop import problem_identity
+    out["fingerprint"] = np.frombuffer(bytes.fromhex(problem_identity(problem)["digest"]), dtype=np.uint8)
     b = problem.space.bounds
     X = b[:, 0] + (b[:, 1] - b[:, 0]) * np.random.default_rng(7).random((12, len(b)))
     ev = problem.evaluate(X)
