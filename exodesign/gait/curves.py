@@ -59,13 +59,14 @@ shipped records (``tests/unit/test_gait_curves.py``).
 """
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..errors import GaitDataError
+from .cycles import cut_cycles
+from .intake import CLOSE_GAP_DEG
 from .series import ANGLE_NAMES
 
 #: Offset tolerance: this many SDs of the population's single-cycle mean angles …
@@ -105,8 +106,8 @@ UNIT_FACTORS = (
 
 @dataclass(frozen=True)
 class CurveReference:
-    """What a user's joint curves are compared with: statistics [3] (hip, knee, ankle) of the shipped
-    default population's single cycles of one gait, degrees.
+    """What a user's joint curves are compared with (``population.curve_reference(gait)``): statistics [3]
+    (hip, knee, ankle) of the shipped default population's single cycles of one gait, degrees.
 
     mean_deg, mean_sd_deg : mean and SD (ddof=1) of each cycle's mean angle;
     range_deg, range_log_sd : geometric mean of each cycle's range of motion and the SD of its log;
@@ -146,32 +147,17 @@ def reference_from_cycles(gait: str, angles, duration_s) -> CurveReference:
                           max_rate_deg_s=rate.max(axis=(0, 1)), n_cycles=int(deg.shape[0]))
 
 
-@functools.lru_cache(maxsize=4)
-def curve_reference(gait: str) -> CurveReference:
-    """The CurveReference of the shipped default population's ``gait`` (module docstring): its own mean
-    angles, ranges and rates, with the spreads (``mean_sd_deg``, ``range_log_sd``) the larger of the
-    walking and the running population's, joint by joint."""
-    from dataclasses import replace
-
-    from .population import load_population
-
-    pop = load_population("default")
-    refs = {g: reference_from_cycles(g, pop.gait(g).cycles.angles, pop.gait(g).cycles.duration_s) for g in pop.gaits}
-    own = refs[gait]
-    return replace(own, mean_sd_deg=np.max([r.mean_sd_deg for r in refs.values()], axis=0),
-                   range_log_sd=np.max([r.range_log_sd for r in refs.values()], axis=0))
-
-
 def _names(columns):
     return list(columns) if columns is not None else list(ANGLE_NAMES)
 
 
 # ---------------------------------------------------------------- 1. offset
 
-def check_offsets(source, angles, gait: str, columns=None, reference: CurveReference | None = None) -> None:
+def check_offsets(source, angles, ref: CurveReference, columns=None) -> None:
     """Refuse a joint whose mean angle over the mean cycle of ``angles`` [K, T, 3] rad (closed) lies
-    outside the population's mean ± :attr:`CurveReference.offset_tolerance_deg`."""
-    ref = reference or curve_reference(gait)
+    outside the population's mean ± :attr:`CurveReference.offset_tolerance_deg` (``ref``: the shipped
+    population's, ``population.curve_reference(gait)``)."""
+    gait = ref.gait
     mean_cycle = np.degrees(np.asarray(angles, dtype=np.float64).reshape(-1, *np.shape(angles)[-2:]).mean(axis=0))
     m = mean_cycle[:-1].mean(axis=0)
     tol = ref.offset_tolerance_deg
@@ -201,11 +187,11 @@ def unit_error(ratio: float, factor_bound: float) -> str | None:
     return f"×{f:.3g}: {what}" if f >= 1 else f"÷{1.0 / f:.3g}: {what}"
 
 
-def check_ranges(source, angles, gait: str, columns=None, reference: CurveReference | None = None) -> None:
+def check_ranges(source, angles, ref: CurveReference, columns=None) -> None:
     """Refuse a joint whose range of motion over the mean cycle of ``angles`` [K, T, 3] rad is outside
     [1/F, F] × the population's (:attr:`CurveReference.range_factor`), naming a unit error when the
-    ratio matches one."""
-    ref = reference or curve_reference(gait)
+    range divided by a known factor fits."""
+    gait = ref.gait
     mean_cycle = np.degrees(np.asarray(angles, dtype=np.float64).reshape(-1, *np.shape(angles)[-2:]).mean(axis=0))
     rom = np.ptp(mean_cycle, axis=0)
     F = ref.range_factor
@@ -235,27 +221,25 @@ def noise_sd(values) -> np.ndarray:
     return 1.4826 * mad / math.sqrt(6.0)
 
 
-def spike_bounds(dt, noise_deg, gait: str, reference: CurveReference | None = None) -> np.ndarray:
+def spike_bounds(dt, noise_deg, ref: CurveReference) -> np.ndarray:
     """Largest plausible |Δθ| [N-1, 3] deg between samples ``dt`` [N-1] s apart with white noise
     ``noise_deg`` [3]."""
-    ref = reference or curve_reference(gait)
     return (SPIKE_RATE_FACTOR * ref.max_rate_deg_s[None, :] * np.asarray(dt, float)[:, None]
             + SPIKE_NOISE_SD * np.asarray(noise_deg, float)[None, :] + SPIKE_MIN_DEG)
 
 
-def check_spikes(source, angles, time_s, gait: str, columns=None, reference: CurveReference | None = None,
-                 cycle_s: float | None = None) -> None:
+def check_spikes(source, angles, time_s, ref: CurveReference, columns=None, cycle_s: float | None = None) -> None:
     """Refuse a sample-to-sample jump a gait cannot make (module docstring): ``angles`` [N, 3] rad as
     read (before any filter), ``time_s`` [N] s. A phase-normalised file passes ``time_s`` = phase ×
     ``cycle_s`` (its given or estimated cycle duration [s]); the message then gives % of the cycle."""
-    ref = reference or curve_reference(gait)
+    gait = ref.gait
     a = np.degrees(np.asarray(angles, dtype=np.float64))
     t = np.asarray(time_s, dtype=np.float64)
     if a.shape[0] < 3:
         return
     dt = np.diff(t)
     jump = np.abs(np.diff(a, axis=0))
-    bound = spike_bounds(dt, noise_sd(a), gait, ref)
+    bound = spike_bounds(dt, noise_sd(a), ref)
     bad = jump > bound
     if not bad.any():
         return
@@ -335,8 +319,6 @@ def split_whole_record(source, time_s, kinematic_events, n: int, column: str) ->
 
 def record_strides(series) -> tuple[int, float]:
     """:func:`stride_repeats` of a time-based ``series`` taken whole (resampled to 401 points and closed)."""
-    from .cycles import cut_cycles
-
     t = np.asarray(series.time_s, dtype=np.float64)
     cut = cut_cycles(series, [t[0], t[-1]], 401)
     return stride_repeats(cut.angles[0])
@@ -344,8 +326,6 @@ def record_strides(series) -> tuple[int, float]:
 
 def record_closes(series) -> bool:
     """Whether every joint's end-to-end gap of ``series`` is below ``intake.CLOSE_GAP_DEG``."""
-    from .intake import CLOSE_GAP_DEG
-
     a = np.asarray(series.angles, dtype=np.float64)
     return bool(np.all(np.abs(np.degrees(a[-1] - a[0])) < CLOSE_GAP_DEG))
 

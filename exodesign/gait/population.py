@@ -36,6 +36,7 @@ import pandas as pd
 from ..errors import GaitDataError
 from ..files import atomic_write
 from .csv_io import read_angle_csv
+from .curves import CurveReference, reference_from_cycles
 from .cycles import (Cycles, alexander_stride_duration, cut_cycles, heel_strikes,
                      is_closed, leg_length_from_height, mean_and_sd, normalise_cycles,
                      periodic_interpolant, phase_grid)
@@ -606,6 +607,18 @@ def reference_cycle(gait: str, n_samples: int) -> np.ndarray:
 
 
 @functools.lru_cache(maxsize=4)
+def curve_reference(gait: str) -> CurveReference:
+    """What a user's joint curves are checked against beyond their shape (:mod:`exodesign.gait.curves`): the
+    shipped default population's single ``gait`` cycles — their mean angles, ranges and rates — with the
+    spreads (``mean_sd_deg``, ``range_log_sd``) the larger of the walking and the running population's,
+    joint by joint (the running population is one lab's; an offset or a range is not gait-specific)."""
+    pop = load_population("default")
+    refs = {g: reference_from_cycles(g, pop.gait(g).cycles.angles, pop.gait(g).cycles.duration_s) for g in pop.gaits}
+    return replace(refs[gait], mean_sd_deg=np.max([r.mean_sd_deg for r in refs.values()], axis=0),
+                   range_log_sd=np.max([r.range_log_sd for r in refs.values()], axis=0))
+
+
+@functools.lru_cache(maxsize=4)
 def reference_moments(gait: str, n_samples: int) -> np.ndarray:
     """Mean moment cycle [T, 3] N·m/kg of the shipped default population's ``gait`` (what a
     user's moments are compared with: ``gait.moments.check_moments``)."""
@@ -734,6 +747,7 @@ def load_gait_files(paths, *, gait: str, height_m: float, subject_id: str | None
                                                      f"(expected {lo:g}-{hi:g} {what})")
     check_bmi(paths[0], height_m, mass_kg)
     cutoff = resolve_lowpass(lowpass_hz, gait)
+    curves_ref = curve_reference(gait)
     sid = subject_id or f"user-{paths[0].stem}"
     h_leg = float(leg_length_m) if leg_length_m is not None else float(
         leg_length_from_height(height_m))
@@ -780,7 +794,7 @@ def load_gait_files(paths, *, gait: str, height_m: float, subject_id: str | None
                     raise GaitDataError(str(p), "phase", "phase-normalised file: give the cycle duration "
                                                          "(--duration-s, duration_s [s]) or the speed "
                                                          "(--speed-mps, speed_mps [m/s])")
-                check_spikes(str(p), series.angles, ph * d, gait, series.columns, cycle_s=d)
+                check_spikes(str(p), series.angles, ph * d, curves_ref, series.columns, cycle_s=d)
                 check_one_stride(str(p), closed[0], series.columns[1], "cycle (0-100 %)",
                                  "give one cycle per file, heel strike to heel strike")
                 angles.append(closed)
@@ -808,7 +822,7 @@ def load_gait_files(paths, *, gait: str, height_m: float, subject_id: str | None
                                                           "from it; a duration is for phase-normalised files only")
             raw = series
             a_raw = np.asarray(series.angles)
-            check_spikes(str(p), a_raw, series.time_s, gait, series.columns)     # before the filter smears them
+            check_spikes(str(p), a_raw, series.time_s, curves_ref, series.columns)     # before the filter smears them
             periodic = events is None and grf is None and np.allclose(a_raw[-1], a_raw[0], rtol=0, atol=1e-9)
             # a record that ends exactly where it began is a mean cycle already processed (e.g. exodesign imu)
             series, frec = lowpass_series(series, None if periodic and lowpass_hz is None else cutoff, gait)
@@ -917,8 +931,8 @@ def load_gait_files(paths, *, gait: str, height_m: float, subject_id: str | None
     if curve_check:                 # after the shape check: a swapped or inverted column is named as such first
         at = 0
         for src, cols, n in groups:
-            check_ranges(src, a[at:at + n], gait, cols)
-            check_offsets(src, a[at:at + n], gait, cols)
+            check_ranges(src, a[at:at + n], curves_ref, cols)
+            check_offsets(src, a[at:at + n], curves_ref, cols)
             at += n
     dur = np.concatenate(durs)
     finite = [d for d in duties if np.isfinite(d)]

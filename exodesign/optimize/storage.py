@@ -486,8 +486,10 @@ def journal_record_problem(log) -> str | None:
         state = log.get("state")
         if not (_is_int(state) and state in _STATES):
             return "op_code 6 (trial state) without a valid state"
-        if "values" not in log or (problem := _values_problem(log, "values")):
-            return f"op_code 6 (trial state): {problem or 'no values (a list or null)'}"
+        if "values" not in log:
+            return "op_code 6 (trial state) without values (a list or null)"
+        if (problem := _values_problem(log, "values")) is not None:
+            return f"op_code 6 (trial state): {problem}"
         if state == 0 and not _is_iso_time(log.get("datetime_start")):
             return "op_code 6 (trial state RUNNING) without a datetime_start"
         if state in (1, 2, 3) and not _is_iso_time(log.get("datetime_complete")):

@@ -157,10 +157,12 @@ def test_validate_checks_the_output_folder_and_the_storage(tmp_path):
     d["storage"] = "not a url at all"
     path.write_text(yaml.safe_dump(d))
     assert_one_line_error(run_cli("validate", path), "storage", "not a storage URL")
-    d["storage"] = "postgresql://ana:hunter2@db.example/exo"
+    # validate opens the storage as optimize does: a server that does not answer is refused, password masked
+    d["storage"] = "postgresql://ana:hunter2@127.0.0.1:1/exo"
     path.write_text(yaml.safe_dump(d))
     r = run_cli("validate", path)
-    assert r.returncode == 0 and "hunter2" not in r.stdout + r.stderr, r.stderr
+    assert_one_line_error(r, "s.yaml", "storage", "cannot open", "ana:***@127.0.0.1:1/exo")
+    assert "hunter2" not in r.stdout + r.stderr, r.stderr
 
 
 def test_deeply_nested_yaml_is_one_line(tmp_path):

@@ -11,9 +11,10 @@ import pytest
 from exodesign.errors import GaitDataError
 from exodesign.gait import load_gait_files, load_population
 from exodesign.gait.curves import (STRIDE_REPEAT_MIN, check_offsets, check_one_stride, check_ranges, check_spikes,
-                                   curve_reference, noise_sd, repeat_correlations, spike_bounds, stride_repeats)
+                                   noise_sd, repeat_correlations, spike_bounds, stride_repeats)
 from exodesign.gait.datasets import load_fukuchi_running
 from exodesign.gait.intake import GaitWarning
+from exodesign.gait.population import curve_reference
 from tests._curvefiles import ANKLE, HIP, KNEE, cycle_csv, offset, scaled, spike
 from tests._gaitfiles import GRF, IK, RUN_IK, cropped_ik, mean_cycle, strides_mot
 
@@ -30,7 +31,7 @@ def _spike_ratio(cycle, duration_s, gait):
     """Largest |Δθ| / bound of a closed cycle [T, 3] rad lasting ``duration_s``."""
     deg = np.degrees(np.asarray(cycle))
     t = np.linspace(0.0, duration_s, len(deg))
-    return float((np.abs(np.diff(deg, axis=0)) / spike_bounds(np.diff(t), noise_sd(deg), gait)).max())
+    return float((np.abs(np.diff(deg, axis=0)) / spike_bounds(np.diff(t), noise_sd(deg), curve_reference(gait))).max())
 
 
 # ---------------------------------------------------------------- the shipped data pass, with room
@@ -45,14 +46,14 @@ def test_every_shipped_wearer_and_every_single_cycle_passes_with_room(name):
             A = np.asarray(A)
             for k, (c, d) in enumerate(zip(A, np.asarray(D))):
                 label = f"{g} {what} {k}"
-                check_offsets(label, c[None], g)
-                check_ranges(label, c[None], g)
-                check_spikes(label, c, np.linspace(0.0, d, len(c)), g)
+                check_offsets(label, c[None], ref)
+                check_ranges(label, c[None], ref)
+                check_spikes(label, c, np.linspace(0.0, d, len(c)), ref)
                 check_one_stride(label, c, "knee", what, "")
             deg = np.degrees(A)
             off = np.abs(deg[:, :-1].mean(axis=1) - ref.mean_deg) / ref.offset_tolerance_deg
             rng = np.abs(np.log(np.ptp(deg, axis=1) / ref.range_deg)) / np.log(ref.range_factor)
-            assert off.max() < 0.85 and rng.max() < 0.85, (g, what, off.max(axis=0), rng.max(axis=0))
+            assert off.max() < 0.85 and rng.max() < 0.8, (g, what, off.max(axis=0), rng.max(axis=0))
             assert max(_spike_ratio(c, d, g) for c, d in zip(A, np.asarray(D))) < 0.5
             assert max(max(repeat_correlations(c).values()) for c in A) < 0.0 < STRIDE_REPEAT_MIN
 
@@ -107,9 +108,9 @@ def test_offset_message_gives_the_numbers():
     a, _ = mean_cycle("walking", 0)                           # hip mean 20.9°
     b = a.copy()
     b[:, HIP] += math.radians(30.0)
-    check_offsets("f.csv", a[None], "walking")
+    check_offsets("f.csv", a[None], ref)
     with pytest.raises(GaitDataError) as e:
-        check_offsets("f.csv", b[None], "walking", columns=("hip_r", "knee_r", "ankle_r"))
+        check_offsets("f.csv", b[None], ref, columns=("hip_r", "knee_r", "ankle_r"))
     assert _one_line(e) == (f"f.csv: hip_r: hip mean 51° vs 14 ± 8° in the shipped walking population (accepted "
                             f"within ±{ref.offset_tolerance_deg[HIP]:.0f}°), 37° above: pelvic tilt not removed? "
                             "(the hip angle is the thigh relative to the pelvis)")
@@ -121,7 +122,7 @@ def test_an_offset_within_the_populations_own_spread_passes():
     gs = load_gait_files(IK, gait="walking", height_m=1.8, model="gait2392", grf=GRF)
     a = np.asarray(gs.cycles.angles).copy()
     a[..., HIP] += math.radians(30.0)
-    check_offsets("g2392+30", a, "walking")
+    check_offsets("g2392+30", a, curve_reference("walking"))
     wearers = np.degrees(np.asarray(load_population("default").gait("walking").angles))[:, :-1, HIP].mean(axis=1)
     assert wearers.max() > 29.0
 
@@ -137,11 +138,12 @@ def test_an_offset_within_the_populations_own_spread_passes():
 ])
 def test_range_ratio_names_the_unit_factor(factor, named):
     a, _ = mean_cycle("walking", 0)
-    check_ranges("f.csv", a[None], "walking")
+    ref = curve_reference("walking")
+    check_ranges("f.csv", a[None], ref)
     b = a.copy()
     b[:, KNEE] *= factor
     with pytest.raises(GaitDataError) as e:
-        check_ranges("f.csv", b[None], "walking")
+        check_ranges("f.csv", b[None], ref)
     msg = _one_line(e)
     assert msg.startswith("f.csv: knee_flexion: knee range of motion ") and named in msg
     assert "the shipped walking population's 60°" in msg
@@ -195,7 +197,7 @@ def test_spike_in_a_phase_file_is_given_in_percent_of_the_cycle():
     b = np.array(a)
     b[50, ANKLE] += math.radians(30.0)
     with pytest.raises(GaitDataError) as e:
-        check_spikes("p.csv", b, np.linspace(0, 1, len(b)) * T, "walking", cycle_s=T)
+        check_spikes("p.csv", b, np.linspace(0, 1, len(b)) * T, curve_reference("walking"), cycle_s=T)
     assert "ankle jumps +" in _one_line(e) and "between 49.0 and 50.0 % of the cycle" in _one_line(e)
     assert "(or the cycle duration too short?)" in _one_line(e)
 
@@ -208,7 +210,8 @@ def test_the_fukuchi_runner_left_out_for_hip_artefacts_is_refused_by_the_spike_c
     for k in sel:
         c = ds.cycles.angles[k]
         with pytest.raises(GaitDataError, match="g01s23: hip: hip jumps"):
-            check_spikes("g01s23", c, np.linspace(0, ds.cycles.duration_s[k], len(c)), "running", columns=("hip",) * 3)
+            check_spikes("g01s23", c, np.linspace(0, ds.cycles.duration_s[k], len(c)), curve_reference("running"),
+                         columns=("hip",) * 3)
 
 
 # ---------------------------------------------------------------- 4. strides inside one cycle
