@@ -440,29 +440,33 @@ def _check_output_and_storage(study, folder: Path, study_file) -> None:
 
 
 def _check_writable_folder(path: Path, field: str) -> None:
-    """Create ``path`` (with its missing parents) and write a small file into it, as a run does, then
-    remove what this made: :func:`~exodesign.files.make_folder`'s one-line refusal (no such place, a
-    read-only or pseudo file system such as ``/proc``, no permission), or one naming a write that
-    fails (read-only, disk full)."""
+    """Whether a run could create ``path`` and write into it, leaving nothing behind: a folder of a
+    unique hidden name is made in ``path``'s nearest existing folder, a small file written into it,
+    and both removed (``path`` itself is never made: another process may be making it). The
+    refusals are optimize's: "cannot create the folder" (no such place, a read-only or pseudo file
+    system such as ``/proc``, no permission) and "cannot write into the folder" (read-only, full)."""
     import tempfile
 
     path = Path(path)
-    created = _first_missing(path)
+    top = Path(os.path.abspath(path))
+    while not top.exists() and top != top.parent:
+        top = top.parent
+    exists = top == Path(os.path.abspath(path))
     try:
-        make_folder(path, field)
-        try:
-            fd, probe = tempfile.mkstemp(dir=path, prefix=".exodesign-validate-")
-            try:
-                os.write(fd, b"exodesign validate: can a run write here?\n")
-                os.fsync(fd)
-            finally:
-                os.close(fd)
-                os.unlink(probe)
-        except OSError as e:
-            raise InputError(str(path), field, f"cannot write into the folder ({_io_why(e)})") from None
+        probe = tempfile.mkdtemp(dir=top, prefix=".exodesign-validate-")
+    except OSError as e:
+        why = f"{e.strerror or type(e).__name__}"
+        raise InputError(str(path), field, f"cannot write into the folder ({why})" if exists
+                         else f"cannot create the folder ({why})") from None
+    try:
+        with open(os.path.join(probe, "probe"), "wb") as f:
+            f.write(b"exodesign validate: can a run write here?\n")
+            f.flush()
+            os.fsync(f.fileno())
+    except OSError as e:
+        raise InputError(str(path), field, f"cannot write into the folder ({_io_why(e)})") from None
     finally:
-        if created is not None:
-            _remove_unused_run_dir(path, created)
+        shutil.rmtree(probe, ignore_errors=True)
 
 
 def _run_dir(study, folder: Path, out):

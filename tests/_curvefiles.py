@@ -14,17 +14,18 @@ HIP, KNEE, ANKLE = 0, 1, 2
 
 
 def cycle_csv(path: Path, *, n_strides: int = 1, rate_hz: float = 100.0, gait: str = "walking", subject: int = 0,
-              edit=None) -> Path:
+              edit=None, start_phase: float = 0.0) -> Path:
     """Subject ``subject``'s shipped mean ``gait`` cycle repeated ``n_strides`` times from heel strike to
-    heel strike, sampled at ``rate_hz`` (the last sample the closing heel strike), as a CSV with a time
-    column and ``*_deg`` columns. ``edit(t [N] s, angles [N, 3] deg) -> angles [N, 3]`` changes it first.
+    heel strike (or from ``start_phase`` of the cycle to the same phase), sampled at ``rate_hz`` (the last
+    sample the closing one), as a CSV with a time column and ``*_deg`` columns.
+    ``edit(t [N] s, angles [N, 3] deg) -> angles [N, 3]`` changes it first.
 
     Subject 0 is wbds-walk-s01 (walking: 0.990 s; hip mean 20.9°)."""
     a, T = mean_cycle(gait, subject)
     spline = CubicSpline(np.linspace(0.0, 1.0, len(a)), a, axis=0, bc_type="periodic")
     t = np.arange(0.0, n_strides * T - 0.5 / rate_hz, 1.0 / rate_hz)
     t = np.append(t, n_strides * T)
-    deg = np.degrees(spline((t / T) % 1.0))
+    deg = np.degrees(spline((t / T + start_phase) % 1.0))
     deg[-1] = deg[0]
     if edit is not None:
         deg = np.asarray(edit(t, deg.copy()), dtype=np.float64)

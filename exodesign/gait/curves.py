@@ -21,18 +21,20 @@ likely cause:
    angle between shank and foot.
 2. **Range of motion** (:func:`check_ranges`): the range (max − min over the file's mean cycle)
    divided by the population's (geometric mean of the single cycles' ranges: walking 42.9°,
-   60.3°, 29.0°; running 49.1°, 83.4°, 40.3°) must lie within ``[1/F, F]``,
-   F = max(exp(:data:`RANGE_SD` × SD of the log range), :data:`RANGE_MIN_FACTOR`) with the SD the
-   larger of the two gaits' (0.108, 0.111, 0.194) → F = 1.7 (hip, knee: 4 SD would be 1.54, 1.56),
-   2.17 (ankle). Shipped single cycles span 0.68–1.42 (hip), 0.76–1.39 (knee), 0.58–1.73 (ankle)
-   walking, 0.71–1.25, 0.75–1.31, 0.67–1.43 running. When the range divided by a known factor
-   (× 180/π degrees read as radians, × π/180 radians read as degrees, × 2, × ½) fits the
-   population, the error names that unit error ("consistent with ×57.3: degrees read as
-   radians?"); otherwise it says "range 3.2× the population's". The ratio cannot be asked to match
-   the factor within a few per cent: one wearer's own range is up to ±40 % off the population's.
-   A **gradian** column (× 400/360 = 1.11) cannot be told from a wearer with an 11 % larger range
-   — 21 of the 212 shipped walking cycles (3 of 53 wearers) have a hip range ≥ 1.11× the
-   population's — so it is neither refused nor named.
+   60.3°, 29.0°; running 49.1°, 83.4°, 40.3°) must lie within ``[lo, hi]``. With f = exp(
+   :data:`RANGE_SD` × SD of the log range), SD the larger of the two gaits' (0.108, 0.111, 0.194;
+   f = 1.54, 1.56, 2.17): hi = max(f, :data:`RANGE_MIN_FACTOR`) = 1.7, 1.7, 2.17 — a range far
+   above the population's cannot be walked or run; lo = 1 / max(f, :data:`RANGE_LOW_FACTOR`) =
+   0.4 — a range well below it can be a stiff joint (pathology, an orthosis: the gait
+   ``--no-shape-check`` is for), so the lower bound is wider. Shipped single cycles span 0.68–1.42
+   (hip), 0.76–1.39 (knee), 0.58–1.73 (ankle) walking, 0.71–1.25, 0.75–1.31, 0.67–1.43 running,
+   at most 0.71 of the bounds in log. When the range divided by a known factor (× 180/π degrees
+   read as radians, × π/180 radians read as degrees, × 2, × ½) fits, the error names that unit
+   error ("consistent with ×2: twice the angle?"); otherwise it says "not a unit factor". The ratio
+   cannot be asked to match the factor within a few per cent: one wearer's own range is up to
+   ±40 % off the population's. Not seen: a **gradian** column (× 400/360 = 1.11) is a wearer with an
+   11 % larger range — 21 of the 212 shipped walking cycles (3 of 53 wearers) have a hip range
+   ≥ 1.11× the population's — and a halved column whose range stays above 0.4×.
 3. **Spikes** (:func:`check_spikes`): on the raw record (before the low-pass filter, which would
    smear a spike into a plausible-looking bump), each sample-to-sample change |Δθ| must stay below
    ``SPIKE_RATE_FACTOR × ω_max × Δt + SPIKE_NOISE_SD × σ + SPIKE_MIN_DEG`` (2 × ω_max Δt + 6 σ +
@@ -47,14 +49,18 @@ likely cause:
    ("all": 393 walking, 217 running) this correlation is at most −0.12 walking, −0.01 running; a
    mean cycle repeated twice gives 1.00. A record taken whole (heel strike to heel strike, closing)
    that repeats is cut into its strides: its ends plus the kinematic heel strike
-   (``intake.kinematic_heel_strikes``) nearest each k/n of it; each stride must be a plausible
+   (``intake.kinematic_heel_strikes``) nearest each k/n of it, within :data:`SPLIT_WINDOW` (8 %) of
+   a stride (else refused: its ends are then not heel strikes); each stride must be a plausible
    stride (``population.STRIDE_DURATION_S``), and a record too long for one stride is cut the same
    way when it closes. Cycles cut at given events, GRF or kinematic events, and phase-normalised
    files, that repeat are refused (heel strikes skipped; a file of two strides).
 
-Checks 3 and 4 always run; 1 and 2 are skipped with ``load_gait_files(curve_check=False)`` (gait
-genuinely unlike the healthy population's, e.g. pathology). ``--no-shape-check`` does not turn any
-of them off. Tolerances are checked against every shipped wearer, every shipped single cycle and the
+Offsets and ranges are compared with the population of the gait the data look like: the declared
+one, unless the knee peak and the stride both point to the other (``intake.gait_looks_like``, the
+thresholds of the gait-type warning, which is then given). Checks 3 and 4 always run; 1 and 2 are
+skipped with ``load_gait_files(curve_check=False)`` (gait genuinely unlike the healthy
+population's, e.g. pathology; no command-line switch or study field does it).
+``--no-shape-check`` does not turn any of them off. Tolerances are checked against every shipped wearer, every shipped single cycle and the
 shipped records (``tests/unit/test_gait_curves.py``).
 """
 from __future__ import annotations
@@ -75,8 +81,11 @@ OFFSET_SD = 4.0
 OFFSET_MIN_DEG = 10.0
 #: Range-of-motion tolerance: this many SDs of the log of the single cycles' ranges …
 RANGE_SD = 4.0
-#: … or this factor (range within [1/F, F] × the population's), whichever is larger.
+#: … or this factor above the population's range, whichever is larger …
 RANGE_MIN_FACTOR = 1.7
+#: … and below it, this factor (a range well below the population's can be a stiff joint: pathology, an
+#: orthosis; one far above it cannot be walked or run).
+RANGE_LOW_FACTOR = 2.5
 #: Spike bound: this many times the population's fastest |dθ/dt| over one step …
 SPIKE_RATE_FACTOR = 2.0
 #: … plus this many times the record's white-noise SD …
@@ -129,9 +138,11 @@ class CurveReference:
         return np.maximum(OFFSET_SD * self.mean_sd_deg, OFFSET_MIN_DEG)
 
     @property
-    def range_factor(self) -> np.ndarray:
-        """[3]: F of the accepted range ratio [1/F, F]."""
-        return np.maximum(np.exp(RANGE_SD * self.range_log_sd), RANGE_MIN_FACTOR)
+    def range_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """([3], [3]): the accepted range ratios (user / population) [lo, hi]:
+        lo = 1 / max(exp(RANGE_SD × SD), RANGE_LOW_FACTOR), hi = max(exp(RANGE_SD × SD), RANGE_MIN_FACTOR)."""
+        f = np.exp(RANGE_SD * self.range_log_sd)
+        return 1.0 / np.maximum(f, RANGE_LOW_FACTOR), np.maximum(f, RANGE_MIN_FACTOR)
 
 
 def reference_from_cycles(gait: str, angles, duration_s) -> CurveReference:
@@ -175,12 +186,11 @@ def check_offsets(source, angles, ref: CurveReference, columns=None) -> None:
 
 # ---------------------------------------------------------------- 2. range of motion, units
 
-def unit_error(ratio: float, factor_bound: float) -> str | None:
-    """The unit error a range ``ratio`` (user / population, outside [1/F, F]) points to, or None: the
-    known factor f of :data:`UNIT_FACTORS` for which ratio / f fits [1/F, F] (the closest to 1 if
+def unit_error(ratio: float, lo: float, hi: float) -> str | None:
+    """The unit error a range ``ratio`` (user / population, outside [lo, hi]) points to, or None: the
+    known factor f of :data:`UNIT_FACTORS` for which ratio / f fits [lo, hi] (the closest to 1 if
     several)."""
-    fits = [(abs(math.log(ratio / f)), f, what) for f, what in UNIT_FACTORS
-            if 1.0 / factor_bound <= ratio / f <= factor_bound]
+    fits = [(abs(math.log(ratio / f)), f, what) for f, what in UNIT_FACTORS if lo <= ratio / f <= hi]
     if not fits:
         return None
     _, f, what = min(fits)
@@ -189,23 +199,23 @@ def unit_error(ratio: float, factor_bound: float) -> str | None:
 
 def check_ranges(source, angles, ref: CurveReference, columns=None) -> None:
     """Refuse a joint whose range of motion over the mean cycle of ``angles`` [K, T, 3] rad is outside
-    [1/F, F] × the population's (:attr:`CurveReference.range_factor`), naming a unit error when the
+    [lo, hi] × the population's (:attr:`CurveReference.range_bounds`), naming a unit error when the
     range divided by a known factor fits."""
     gait = ref.gait
     mean_cycle = np.degrees(np.asarray(angles, dtype=np.float64).reshape(-1, *np.shape(angles)[-2:]).mean(axis=0))
     rom = np.ptp(mean_cycle, axis=0)
-    F = ref.range_factor
+    lo, hi = ref.range_bounds
     names = _names(columns)
     for j, joint in enumerate(ANGLE_NAMES):
         ratio = rom[j] / ref.range_deg[j]
-        if 1.0 / F[j] <= ratio <= F[j]:
+        if lo[j] <= ratio <= hi[j]:
             continue
-        unit = unit_error(ratio, F[j])
+        unit = unit_error(ratio, lo[j], hi[j])
         why = (f"consistent with {unit}" if unit else
                "not a unit factor: the wrong column, a different angle definition, or not this gait?")
         raise GaitDataError(source, names[j], f"{JOINT_WORDS[joint]} range of motion {rom[j]:.3g}° is {ratio:.3g}× the "
                                               f"shipped {gait} population's {ref.range_deg[j]:.0f}° (accepted "
-                                              f"{1.0 / F[j]:.2f}-{F[j]:.2f}×): {why}")
+                                              f"{lo[j]:.2f}-{hi[j]:.2f}×): {why}")
 
 
 # ---------------------------------------------------------------- 3. spikes
@@ -295,10 +305,16 @@ def stride_repeats(cycle) -> tuple[int, float]:
     return 1, max(r.values())
 
 
+#: Largest distance [share of a stride] of a kinematic heel strike from k/n of a record of n strides taken
+#: whole (the kinematic heel strike is within ±9 ms, strides of one walk differ by a few per cent; a record
+#: whose ends are not heel strikes puts them further).
+SPLIT_WINDOW = 0.08
+
+
 def split_whole_record(source, time_s, kinematic_events, n: int, column: str) -> np.ndarray:
     """Heel strikes [n + 1] s of a record taken whole (its ends are heel strikes) that holds ``n``
     strides: its ends and, between them, the kinematic heel strike nearest each k/n of the record
-    (within 15 % of a stride). Raises naming the record when one is not found."""
+    (within :data:`SPLIT_WINDOW` of a stride). Raises naming the record when one is not there."""
     t = np.asarray(time_s, dtype=np.float64)
     t0, t1 = float(t[0]), float(t[-1])
     stride = (t1 - t0) / n
@@ -306,12 +322,14 @@ def split_whole_record(source, time_s, kinematic_events, n: int, column: str) ->
     out = [t0]
     for k in range(1, n):
         want = t0 + k * stride
-        near = ev[np.abs(ev - want) <= 0.15 * stride] if ev.size else ev
+        near = ev[np.abs(ev - want) <= SPLIT_WINDOW * stride] if ev.size else ev
         if near.size == 0:
+            seen = (f"the nearest at {ev[np.argmin(np.abs(ev - want))]:.2f} s" if ev.size else "none found")
             raise GaitDataError(source, column, f"the record ({t1 - t0:.2f} s) repeats {n} times: it is {n} strides, "
-                                                "not one cycle, and the heel strike near "
-                                                f"{want:.2f} s is not found in the kinematics; give the heel-strike "
-                                                "times (--events; events_s:) or the ground reaction forces (--grf; grf:)")
+                                                f"not one cycle, but no kinematic heel strike lies within "
+                                                f"{100 * SPLIT_WINDOW:.0f} % of a stride of {want:.2f} s ({seen}): "
+                                                "do its ends fall on heel strikes? give the heel-strike times "
+                                                "(--events; events_s:) or the ground reaction forces (--grf; grf:)")
         out.append(float(near[np.argmin(np.abs(near - want))]))
     out.append(t1)
     return np.asarray(out)
@@ -336,5 +354,5 @@ def check_one_stride(source, cycle, column: str, what: str, advice: str) -> None
     n, r = stride_repeats(cycle)
     if n > 1:
         raise GaitDataError(source, column, f"the {what} repeats {n} times (its joint curves correlate {r:.2f} with "
-                                            f"themselves shifted by 1/{n} of it; a single stride at most "
+                                            f"themselves shifted by 1/{n} of it; a single stride stays below "
                                             f"{STRIDE_REPEAT_MIN:g}): it holds {n} strides, not one; {advice}")

@@ -266,22 +266,39 @@ def check_bmi(source, height_m: float, mass_kg: float) -> None:
                                                     f"{bmi:.1f} kg/m² (plausible {lo:g}-{hi:g}): mass in kg, height in m?")
 
 
+def knee_peak_and_stride(angles, durations) -> tuple[float, float]:
+    """(knee-flexion peak of the mean cycle [deg], mean stride [s]) of cycles ``angles`` [K, T, 3] rad
+    lasting ``durations`` [K] s."""
+    return float(np.degrees(np.asarray(angles)[:, :, 1].mean(axis=0).max())), float(np.mean(durations))
+
+
+def gait_looks_like(gait: str, angles, durations) -> str:
+    """The gait the knee-flexion peak and the stride point to: the other one when both do (the thresholds
+    of :func:`check_gait_type`'s warning), else the declared ``gait``."""
+    knee, stride = knee_peak_and_stride(angles, durations)
+    if gait == "walking" and knee >= RUN_KNEE_PEAK_DEG and stride <= RUN_STRIDE_S:
+        return "running"
+    if gait == "running" and knee <= WALK_KNEE_PEAK_DEG and stride >= WALK_STRIDE_S:
+        return "walking"
+    return gait
+
+
 def check_gait_type(source, gait: str, angles, durations, duty: float = float("nan")) -> None:
     """Declared ``gait`` against the data: duty factor (error), else knee peak and stride (warning).
 
     angles [K, T, 3] rad, durations [K] s, duty : duty factor [-] (NaN: no GRF).
     """
-    knee = float(np.degrees(np.asarray(angles)[:, :, 1].mean(axis=0).max()))
-    stride = float(np.mean(durations))
+    knee, stride = knee_peak_and_stride(angles, durations)
     other = "running" if gait == "walking" else "walking"
     if np.isfinite(duty):
         if (gait == "walking" and duty < DUTY_SPLIT - DUTY_MARGIN) or (gait == "running" and duty > DUTY_SPLIT + DUTY_MARGIN):
             raise GaitDataError(str(source), "gait", f"declared {gait}, but the foot is on the ground {100 * duty:.0f} % "
                                                      f"of the stride ({'walking above' if gait == 'running' else 'running below'} "
                                                      f"{100 * DUTY_SPLIT:.0f} %): it looks like {other}")
-    if gait == "walking" and knee >= RUN_KNEE_PEAK_DEG and stride <= RUN_STRIDE_S:
+    looks = gait_looks_like(gait, angles, durations)
+    if gait == "walking" and looks == "running":
         warn(f"{source}: declared walking, but the knee flexes to {knee:.0f}° and a stride lasts {stride:.2f} s: "
              "it looks like running")
-    elif gait == "running" and knee <= WALK_KNEE_PEAK_DEG and stride >= WALK_STRIDE_S:
+    elif gait == "running" and looks == "walking":
         warn(f"{source}: declared running, but the knee flexes to {knee:.0f}° and a stride lasts {stride:.2f} s: "
              "it looks like walking")

@@ -725,7 +725,8 @@ def load_gait_files(paths, *, gait: str, height_m: float, subject_id: str | None
     from .curves import (check_offsets, check_one_stride, check_ranges, check_spikes, record_closes, record_strides,
                          split_whole_record)
     from .intake import (check_bmi, check_cycles_close, check_gait_type, check_record_closes, duty_factor,
-                         grf_vertical_column, kinematic_heel_strikes, lowpass_series, resolve_lowpass)
+                         gait_looks_like, grf_vertical_column, kinematic_heel_strikes, lowpass_series,
+                         resolve_lowpass)
 
     if isinstance(paths, (str, Path)):
         paths = [paths]
@@ -928,15 +929,18 @@ def load_gait_files(paths, *, gait: str, height_m: float, subject_id: str | None
         from .shape import check_joint_shapes
 
         check_joint_shapes(label, a, gait, reference_cycle(gait, a.shape[-2]), columns=getattr(series, "columns", None))
-    if curve_check:                 # after the shape check: a swapped or inverted column is named as such first
-        at = 0
-        for src, cols, n in groups:
-            check_ranges(src, a[at:at + n], curves_ref, cols)
-            check_offsets(src, a[at:at + n], curves_ref, cols)
-            at += n
     dur = np.concatenate(durs)
     finite = [d for d in duties if np.isfinite(d)]
     check_gait_type(label, gait, a, dur, float(np.mean(finite)) if finite else float("nan"))
+    if curve_check:     # after the shape check and the gait type: a swapped column, a wrong gait are named first
+        first = 0
+        for src, cols, n in groups:
+            # against the gait the data look like (check_gait_type has warned when that is not the declared one)
+            rows = slice(first, first + n)
+            ref = curve_reference(gait_looks_like(gait, a[rows], dur[rows]))
+            check_ranges(src, a[rows], ref, cols)
+            check_offsets(src, a[rows], ref, cols)
+            first += n
     have = np.isfinite(mom).all(axis=(1, 2))
     if have.any():
         from .moments import check_moments

@@ -27,6 +27,7 @@ import hashlib
 import json
 from dataclasses import dataclass
 from importlib import resources
+from typing import Any
 
 import numpy as np
 
@@ -122,7 +123,7 @@ def problem_fingerprint(study, gaits: dict | None = None, *, base=None, tables: 
         for f in (d.get("population") or {}).get("files") or []:
             for k in ("paths", "grf", "moments"):
                 f.pop(k, None)
-    fields = {"evaluation_version": EVALUATION_VERSION}
+    fields: dict[str, Any] = {"evaluation_version": EVALUATION_VERSION}
     _flatten(d, "", fields)
     if gaits:
         data = []

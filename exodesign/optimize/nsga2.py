@@ -24,7 +24,9 @@ to change:
   objectives (a feasible parent's values, or a point drawn in the box of theirs, reaching 10 % of
   its span below it) and, for each
   muscle, the archived one of least volume within them — the ε-constraint optimum over the
-  archived muscles, since the parts add up exactly (up to the fit draws' coupling) — then mutated.
+  archived muscles, since the parts add up exactly (up to the fit draws' coupling) — then, in half
+  of them, one muscle's coordinates mutated (each with probability 1/its count: a new variant of
+  one muscle among good ones), and every child mutated as above.
 
 Every random number comes from the sampler's ``RandomState`` streams, in a fixed order, and the
 powers go through the C library (:func:`exodesign.numerics.power`, not numpy's SIMD ones): the
@@ -106,6 +108,8 @@ class DesignNSGAII(NativeNSGAII):
     recombine_share: float = 0.5
     #: how far below the feasible parents' values the drawn bounds reach (a share of their span)
     tau_below: float = 0.1
+    #: share of recombined children in which one muscle's coordinates are mutated (each with 1/its count)
+    block_mutation: float = 0.5
 
     def __init__(self, population_size: int, seed, space, crossover_prob: float = 0.9,
                  eta_crossover: float = ETA_CROSSOVER, eta_mutation: float = ETA_MUTATION):
@@ -205,6 +209,10 @@ class DesignNSGAII(NativeNSGAII):
             for k in cat:
                 child[self.cat_names[k]] = donor[self.cat_names[k]]
         x = np.array([float(child[n]) for n in P.num_names])
+        if self.block_mutation and rng.rand() < self.block_mutation:     # explore one muscle among good ones
+            num = self.blocks[rng.randint(0, len(self.blocks))][0]
+            if len(num):
+                x[num] = polynomial_mutation(rng, x[num], self.low[num], self.high[num], 1.0 / len(num), self.eta_m)
         return self._mutated(x, [child[n] for n in self.cat_names], P)
 
     def _violation(self, rec, names: tuple) -> float:

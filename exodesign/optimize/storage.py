@@ -954,7 +954,7 @@ def _check_journal_file(url, path: Path) -> None:
 
     try:
         st = os.stat(path)
-    except FileNotFoundError:
+    except (FileNotFoundError, NotADirectoryError):       # no file yet (its folder is made, or refused, later)
         return
     except (OSError, ValueError) as e:
         raise StorageError(f"storage {url}: cannot open the journal ({getattr(e, 'strerror', None) or e})") from None

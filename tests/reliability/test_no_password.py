@@ -1,4 +1,9 @@
-"""A storage password is used, never written: not in the run folder, not in the shared database."""
+"""A storage password is used, never written: not in the run folder, not in the shared database.
+
+Every password-bearing form of a PostgreSQL URL (the userinfo, ``?password=``, ``&password=`` after
+other parameters, ``PASSWORD=``, ``passfile=``, ``sslpassword=``), and ``PGPASSWORD``, is grepped in
+every file of the run folder, stdout, stderr and every row of the database.
+The masking function itself: ``tests/cli/test_secrets.py``."""
 from __future__ import annotations
 
 import subprocess
@@ -87,3 +92,82 @@ def test_a_password_in_the_storage_url_is_written_nowhere(tmp_path, pg_url):
 
     info = json.loads((run / "run.json").read_text())
     assert info["storage_url"] == stored_url(url) and same_storage(info["storage_url"], url)
+
+
+#: The secret in PGPASSWORD (the test server trusts: libpq may send it, nothing may echo it).
+ENV_SECRET = "Env-7hq2-never-echoed"
+
+TINY = {**STUDY, "name": "forms", "optimizer": {"population_size": 8, "trials": 16, "seed": 2, "polish": "none"}}
+
+
+def _form(url: str, form: str, passfile: str) -> str:
+    """The test server's URL with SECRET in the password-bearing part ``form``."""
+    if form == "userinfo":
+        return _with_password(url)
+    p = urlsplit(url)
+    extra = {"query": f"password={SECRET}",
+             "after_others": f"application_name=exo&connect_timeout=10&password={SECRET}",
+             "upper_case": f"PASSWORD={SECRET}",
+             "passfile": f"passfile={passfile}",
+             "sslpassword": f"sslmode=prefer&sslpassword={SECRET}"}[form]
+    return urlunsplit((p.scheme, p.netloc, p.path, "&".join(x for x in (p.query, extra) if x), p.fragment))
+
+
+def _all_rows(pg_url) -> tuple[int, list]:
+    import psycopg
+
+    p = urlsplit(pg_url)
+    hits, n = [], 0
+    with psycopg.connect(urlunsplit(("postgresql",) + tuple(p[1:])), autocommit=True) as c:
+        tables = [t for (t,) in c.execute("SELECT tablename FROM pg_tables WHERE schemaname = 'public'")]
+        for t in tables:
+            for row in c.execute(f'SELECT * FROM "{t}"'):
+                n += 1
+                if SECRET in repr(row) or ENV_SECRET in repr(row):
+                    hits.append((t, row))
+    return n, hits
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("form", ["userinfo", "query", "after_others", "upper_case", "passfile", "sslpassword"])
+def test_no_form_of_the_password_is_written_or_echoed(tmp_path, pg_url, form):
+    passfile = tmp_path / f"{SECRET}.pgpass"          # the path itself names a secret
+    passfile.write_text("*:*:*:*:unused\n")
+    passfile.chmod(0o600)
+    url = _form(pg_url, form, str(passfile))
+    assert SECRET in url
+    study = tmp_path / "forms.yaml"
+    study.write_text(yaml.safe_dump({**TINY, "storage": url}))
+    run = tmp_path / "run"
+    env = {**ENV, "PGPASSWORD": ENV_SECRET}
+
+    def cli(*args):
+        r = subprocess.run([sys.executable, "-m", "exodesign.cli", *map(str, args)], cwd=tmp_path, env=env,
+                           capture_output=True, text=True, timeout=600)
+        outputs.append(r.stdout + r.stderr)
+        return r
+
+    outputs: list[str] = []
+    r = cli("optimize", study, "--out", run, "--storage", url, "--workers", "2", "--quiet", "--no-figures")
+    if form == "upper_case":
+        # libpq's keywords are lower case: the server is not reached — one line, the secret masked
+        assert r.returncode == 2 and len(r.stderr.splitlines()) == 1 and "PASSWORD=***" in r.stderr, r.stderr
+        assert not run.exists()
+    else:
+        assert r.returncode in (0, 3), r.stderr[-2000:]
+        r = cli("report", run)                       # no password given again (the test server trusts)
+        assert r.returncode in (0, 3), r.stderr[-2000:]
+        r = cli("worker", run, "--storage", url, "--trials", "20", "--quiet")
+        assert r.returncode == 0, r.stderr[-2000:]
+        files = [p for p in run.rglob("*") if p.is_file()]
+        assert {"report.md", "run.json", "metadata.json", "study.resolved.yaml"} <= {p.name for p in files}
+        assert [str(p.relative_to(run)) for p in files
+                if SECRET.encode() in p.read_bytes() or ENV_SECRET.encode() in p.read_bytes()] == []
+        import json
+
+        info = json.loads((run / "run.json").read_text())
+        assert info["storage_url"] == stored_url(url) and same_storage(info["storage_url"], url)
+    assert all(SECRET not in o and ENV_SECRET not in o for o in outputs), outputs
+    n_rows, hits = _all_rows(pg_url)
+    assert hits == []
+    assert n_rows > 20 or form == "upper_case"          # (upper case: the server was never reached, no tables)

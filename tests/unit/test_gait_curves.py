@@ -52,7 +52,9 @@ def test_every_shipped_wearer_and_every_single_cycle_passes_with_room(name):
                 check_one_stride(label, c, "knee", what, "")
             deg = np.degrees(A)
             off = np.abs(deg[:, :-1].mean(axis=1) - ref.mean_deg) / ref.offset_tolerance_deg
-            rng = np.abs(np.log(np.ptp(deg, axis=1) / ref.range_deg)) / np.log(ref.range_factor)
+            lr = np.log(np.ptp(deg, axis=1) / ref.range_deg)
+            lo, hi = ref.range_bounds
+            rng = np.where(lr > 0, lr / np.log(hi), lr / np.log(lo))
             assert off.max() < 0.85 and rng.max() < 0.8, (g, what, off.max(axis=0), rng.max(axis=0))
             assert max(_spike_ratio(c, d, g) for c, d in zip(A, np.asarray(D))) < 0.5
             assert max(max(repeat_correlations(c).values()) for c in A) < 0.0 < STRIDE_REPEAT_MIN
@@ -133,8 +135,9 @@ def test_an_offset_within_the_populations_own_spread_passes():
     (180.0 / math.pi, "×57.3: degrees read as radians?"),
     (math.pi / 180.0, "÷57.3: radians read as degrees?"),
     (2.0, "×2: twice the angle?"),
-    (0.5, "÷2: half the angle?"),
     (3.0, "not a unit factor"),
+    (0.3, "÷2: half the angle?"),                   # 0.35× the population's: below the 0.4 a stiff knee reaches
+    (0.1, "not a unit factor"),
 ])
 def test_range_ratio_names_the_unit_factor(factor, named):
     a, _ = mean_cycle("walking", 0)
@@ -147,6 +150,22 @@ def test_range_ratio_names_the_unit_factor(factor, named):
     msg = _one_line(e)
     assert msg.startswith("f.csv: knee_flexion: knee range of motion ") and named in msg
     assert "the shipped walking population's 60°" in msg
+
+
+def test_a_small_range_is_accepted_down_to_a_stiff_joint_and_halving_is_named_below_it():
+    """Below the population's range the bound is 1/2.5 (a stiff joint is gait, however unusual): a halved
+    column is named only when its range falls below that."""
+    from exodesign.gait.curves import unit_error
+
+    ref = curve_reference("walking")
+    lo, hi = ref.range_bounds
+    np.testing.assert_allclose(lo, [0.4, 0.4, 0.4])
+    np.testing.assert_allclose(hi, [1.7, 1.7, np.exp(4 * ref.range_log_sd[ANKLE])])
+    assert unit_error(0.35, 0.4, 1.7).startswith("÷2: half the angle?")
+    a, _ = mean_cycle("walking", 0)
+    b = a.copy()
+    b[:, KNEE] *= 0.5
+    check_ranges("f.csv", b[None], ref)                  # a knee range of 30°: a stiff-knee gait passes
 
 
 def test_a_doubled_hip_in_a_file_is_refused_even_without_the_shape_check(tmp_path):
@@ -283,3 +302,12 @@ def test_two_strides_whose_middle_heel_strike_is_not_found_are_refused(tmp_path)
         load_gait_files(path, shape_check=False, curve_check=False, **W)
     msg = _one_line(e)
     assert "knee_flexion_deg: the record (1.98 s) repeats 2 times" in msg and "--events" in msg
+
+
+def test_two_strides_that_do_not_start_at_a_heel_strike_are_refused(tmp_path):
+    path = cycle_csv(tmp_path / "mid.csv", n_strides=2, start_phase=0.3)         # closes, but from mid-stance
+    with pytest.raises(GaitDataError) as e:
+        load_gait_files(path, shape_check=False, curve_check=False, **W)
+    msg = _one_line(e)
+    assert "knee_flexion_deg: the record (1.98 s) repeats 2 times" in msg
+    assert "do its ends fall on heel strikes?" in msg and "the nearest at 0.70 s" in msg
