@@ -381,7 +381,8 @@ def _load_study(path):
 @click.option("--schema", "schema_out", type=click.Path(dir_okay=False, path_type=Path),
               help="Also write the study file's JSON Schema here (for editors).")
 def validate(study_file, schema_out):
-    """Check a study file (schema, design space, population) without running it."""
+    """Check a study file (schema, design space, population, output folder, storage) as optimize
+    does before it starts, without running it (nothing is left behind)."""
     try:
         study, folder, problem = _load_study(study_file)
         _check_output_and_storage(study, folder, study_file)     # what optimize checks before it starts

@@ -770,12 +770,11 @@ def _url_parts(url: str):
         return None
     rest = url[m.end():]
     password = m.group("password")
-    if m.group("user") is not None:
+    if password is not None:
         host_part = re.split(r"[/?]", rest, maxsplit=1)[0]
         if "@" in host_part:                        # postgresql://u:p@ss@host/db: the password is p@ss
             cut = host_part.rindex("@") + 1
-            if password is not None:
-                password = password + "@" + host_part[:cut - 1]
+            password = password + "@" + host_part[:cut - 1]
             rest = rest[cut:]
     head = m.group("scheme") + ("" if m.group("user") is None else m.group("user"))
     q = rest.find("?")
