@@ -47,7 +47,7 @@ from exodesign.study import load_study
 try:
     from exodesign.optimize.fronts import ReferenceFront, fronts_folder, hypervolume, problem_digest
 except ImportError:                       # an exodesign from before the reference fronts
-    from exodesign.optimize.pareto import hypervolume  # moocore.hypervolume on the points below the reference
+    from exodesign.optimize.pareto import hypervolume  # type: ignore[assignment]  # moocore, points below the reference
     ReferenceFront = fronts_folder = problem_digest = None  # type: ignore[assignment,misc]
 
 STUDIES = Path(__file__).resolve().parents[1] / "studies"
@@ -202,10 +202,11 @@ def print_table(rows: list[dict]) -> None:
     for (study, optimizer), grp in groups.items():
         for label, r in [(str(r["seed"]), r) for r in grp] + [("mean", {k: mean([r[k] for r in grp]) for k in keys})]:
             share = None if r["hypervolume_share"] is None else 100 * r["hypervolume_share"]
-            first = fmt(r["first_feasible_generation"], ".1f" if label == "mean" else "d")
-            print(f"{study:<9} {optimizer:<10} {label:>4} {first:>8} {100 * r['feasible_share']:7.2f} "
-                  f"{fmt(r['pareto_walking'], '.0f'):>5} {fmt(r['pareto_running'], '.0f'):>5} "
-                  f"{r['pareto_both']:5.0f} {r['hypervolume_both']:10.4g} {fmt(share, '.2f'):>8} {r['wall_s']:7.1f}")
+            n = ".1f" if label == "mean" else "d"
+            sizes = " ".join(f"{fmt(r[f'pareto_{k}'], n):>5}" for k in ("walking", "running", "both"))
+            print(f"{study:<9} {optimizer:<10} {label:>4} {fmt(r['first_feasible_generation'], n):>8} "
+                  f"{100 * r['feasible_share']:7.2f} {sizes} {r['hypervolume_both']:10.4g} {fmt(share, '.2f'):>8} "
+                  f"{r['wall_s']:7.1f}")
 
 
 def reference(args) -> dict:
@@ -216,6 +217,7 @@ def reference(args) -> dict:
     for name in args.studies:
         study, problem = setup(name)
         want = digest(study, problem)
+        assert want is not None
         path = args.front_dir / f"{name}.json"
         points, trials, runs = [], 0, []
         for seed in args.seeds:

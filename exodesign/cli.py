@@ -584,6 +584,10 @@ def optimize(study_file, out, resume, overwrite, seed, trials, storage_url, work
                                        ("deterministic", True if deterministic else None)) if v is not None}
         if overrides:      # the study as searched: the report and the resolved file show the budget and seed used
             study = study.model_copy(update={"optimizer": study.optimizer.model_copy(update=overrides)})
+            if "seed" in overrides:      # fit draws and held-out split without a seed of their own follow it
+                from .optimize.setup import build_problem
+
+                problem = build_problem(study, folder, source=str(study_file))
         if overrides or not (run_dir / "study.resolved.yaml").exists():
             # first: a run killed before it ends can still be reported (exodesign report)
             make_folder(run_dir, "--out" if out is not None or not study.output else "output")
