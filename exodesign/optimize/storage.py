@@ -436,7 +436,7 @@ def journal_record_problem(log) -> str | None:
     if not isinstance(log, dict):
         return "not a JSON object"
     op = log.get("op_code")
-    if not _is_int(op) or not 0 <= op <= 10:
+    if not isinstance(op, int) or isinstance(op, bool) or not 0 <= op <= 10:
         return "no op_code 0-10" if op is None else f"unknown op_code {op!r}"
     if op == 10:
         return None
@@ -923,8 +923,9 @@ def open_storage(url, *, prepare: bool = False, shared: bool = False) -> Storage
             notes = prepare_journal(path) if prepare else []
             backend = BatchedJournalFileBackend(path, SharedJournalLock(path) if shared else None)
         except (OSError, ValueError) as e:       # ValueError: a NUL byte in the path
+            name = getattr(e, "filename", None)
             raise StorageError(f"storage {url}: cannot open the journal ({getattr(e, 'strerror', None) or e}"
-                               f"{': ' + e.filename if getattr(e, 'filename', None) else ''})") from None
+                               f"{': ' + str(name) if name else ''})") from None
         try:
             storage = JournalStorage(backend)
         except OSError as e:
