@@ -4,6 +4,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 import yaml
@@ -103,10 +104,12 @@ def test_ctrl_c_while_writing_the_results_exits_130_and_says_how_to_finish(tmp_p
 
 
 def test_the_recommended_design_fits_every_wearer_of_its_range(default_study_run, tmp_path):
-    """designs/recommended.yaml, re-evaluated with `exodesign evaluate --strict` on the wearers of its heights."""
+    """designs/recommended.yaml, re-evaluated with `exodesign evaluate --strict` on the wearers of its heights
+    (its size's range; every wearer when no size of the chart serves the reference height and the
+    design is sized for the population)."""
     meta = json.loads((default_study_run / "metadata.json").read_text())
     rec = meta["recommended"]
-    lo, hi = rec["height_range_m"]
+    lo, hi = rec.get("height_range_m") or (-np.inf, np.inf)
     out = tmp_path / "rec"
     r = CliRunner().invoke(cli, ["evaluate", str(default_study_run / rec["design_file"]), "--out", str(out),
                                  "--no-figures", "--format", "parquet"])

@@ -72,7 +72,7 @@ def test_worker_on_a_run_folder_then_the_report(tmp_path):
                         "--workers", "2", "--trials", "300", "--quiet"], cwd=tmp_path, env=ENV,
                        capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-3000:]
-    assert r.stdout.strip().splitlines()[-1].startswith("300 trials")
+    assert any(line.startswith("300 trials") for line in r.stdout.strip().splitlines()[-2:])
     assert len(pd.read_parquet(run / "trials.parquet")) == 300
     assert yaml.safe_load((run / "study.resolved.yaml").read_text())["optimizer"]["trials"] == 300
     assert "budget 300 trials" in (run / "report.md").read_text()
