@@ -72,3 +72,24 @@ def test_a_margin_beyond_the_limit_is_refused_naming_the_field(tmp_path):
     assert r.returncode == 2
     assert "margins.stretch_points" in r.stderr and "4.5 points exceed" in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.slow
+def test_seed_override_moves_the_fit_draws_with_it_and_the_report_agrees(tmp_path):
+    """`--seed 9` on a study whose fit draws and held-out split have no seed of their own: the search
+    uses the draws of seed 9 (as `--seed 9` in the file would), and `exodesign report` — rebuilding the
+    problem from study.resolved.yaml — finds the same trials feasible as the search did."""
+    study = _write(tmp_path, "robust", optimizer={**STUDY["optimizer"], "trials": 60})
+    out = tmp_path / "run"
+    r = run_cli("optimize", study, "--out", out, "--quiet", "--no-figures", "--seed", "9")
+    assert r.returncode in (0, 3), r.stderr
+    searched = pd.read_parquet(out / "trials.parquet")
+    in_file = _write(tmp_path, "seed9", optimizer={**STUDY["optimizer"], "trials": 60, "seed": 9})
+    ref = tmp_path / "ref"
+    r = run_cli("optimize", in_file, "--out", ref, "--quiet", "--no-figures")
+    assert r.returncode in (0, 3), r.stderr
+    cols = [c for c in searched if c.startswith(("robust.", "sizing.", "walking_velocity", "volume"))]
+    pd.testing.assert_frame_equal(searched[cols], pd.read_parquet(ref / "trials.parquet")[cols])
+    r = run_cli("report", out)
+    assert r.returncode in (0, 3), r.stderr
+    assert pd.read_parquet(out / "trials.parquet")["feasible"].tolist() == searched["feasible"].tolist()
