@@ -51,7 +51,10 @@ SCRIPT = textwrap.dedent("""
 
 
 def _above_baseline() -> list[str]:
-    from numpy._core import _multiarray_umath as mu
+    try:
+        from numpy._core import _multiarray_umath as mu          # numpy ≥ 2
+    except ImportError:                                          # numpy 1.26
+        from numpy.core import _multiarray_umath as mu  # type: ignore[no-redef]
 
     return [f for f in mu.__cpu_dispatch__ if mu.__cpu_features__.get(f)]
 
