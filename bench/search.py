@@ -38,16 +38,15 @@ import pandas as pd
 
 import exodesign
 from exodesign.files import write_text
-from exodesign.optimize.pareto import (OBJECTIVE_COLUMNS, STORED_SIGN, objective_matrix, pareto_mask,
+from exodesign.optimize.pareto import (OBJECTIVE_COLUMNS, STORED_SIGN, hypervolume, objective_matrix, pareto_mask,
                                        pareto_sets, study_reference_point, trials_table)
 from exodesign.optimize.setup import build_problem
 from exodesign.runs import search
 from exodesign.study import load_study
 
 try:
-    from exodesign.optimize.fronts import ReferenceFront, fronts_folder, hypervolume, problem_digest
+    from exodesign.optimize.fronts import ReferenceFront, fronts_folder, problem_digest
 except ImportError:                       # an exodesign from before the reference fronts
-    from exodesign.optimize.pareto import hypervolume  # type: ignore[assignment]  # moocore, points below the reference
     ReferenceFront = fronts_folder = problem_digest = None  # type: ignore[assignment,misc]
 
 STUDIES = Path(__file__).resolve().parents[1] / "studies"

@@ -31,8 +31,10 @@ from typing import Any
 
 import numpy as np
 
+from .pareto import hypervolume
+
 __all__ = ["FRONT_FORMAT", "ReferenceFront", "Fingerprint", "problem_fingerprint", "problem_digest",
-           "first_difference", "load_reference_front", "hypervolume", "convergence", "Convergence"]
+           "first_difference", "load_reference_front", "convergence", "Convergence"]
 
 FRONT_FORMAT = "exodesign-front/1"
 #: Generations over which a run without a reference front must still improve to be "converging".
@@ -215,16 +217,6 @@ class ReferenceFront:
                    reference_point=np.asarray(d["reference_point"], float),
                    points=np.asarray(d["points"], float).reshape(-1, len(d["objectives"])),
                    trials=int(d["trials"]), command=str(d["command"]))
-
-
-def hypervolume(points, reference_point) -> float:
-    """Hypervolume [product of the objectives' units] of points [N, n_obj] (minimised) up to
-    ``reference_point`` [n_obj] (moocore); points beyond it count for nothing."""
-    import moocore
-
-    P = np.asarray(points, float).reshape(-1, len(reference_point))
-    P = P[np.all(P < np.asarray(reference_point, float), axis=1)]
-    return float(moocore.hypervolume(P, ref=np.asarray(reference_point, float))) if len(P) else 0.0
 
 
 def fronts_folder():

@@ -101,9 +101,6 @@ class DesignNSGAII(NativeNSGAII):
     crossover_prob : share of children made by crossover (the rest: a copy of one parent, mutated)
     """
 
-    #: SBX's share of crossed coordinates; coordinates mutated per child (mutation_rate / n each)
-    sbx_prob_var: float = 0.5
-    mutation_rate: float = 1.0
     #: share of children made muscle by muscle from the archives of muscles (:meth:`_recombined`)
     recombine_share: float = 0.5
     #: how far below the feasible parents' values the drawn bounds reach (a share of their span)
@@ -141,42 +138,52 @@ class DesignNSGAII(NativeNSGAII):
         if loose or loose_cat:
             self.blocks.append((np.array(loose, dtype=int), loose_cat, ()))
         self.n_params = max(1, len(names) + len(self.cat_names))
-        self.parts: dict[int, np.ndarray] = {}   # trial number → its muscles' objective parts [6, n_obj]
+        # trial number → (does each block keep its constraints [n_blocks], each block's objective
+        # parts [n_blocks, n_obj]), set once when the trial is finished (what the archives are made of)
+        self.muscles: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
     # -- history: the muscles' objective parts ----------------------------------------------------
     def add(self, trials) -> None:
         start = len(self.history)
         super().add(trials)
         for k, t in enumerate(trials):
-            p = t.user_attrs.get(MUSCLE_PARTS_ATTR)
-            if p is not None:
-                self.parts[start + k] = np.asarray(p, dtype=np.float64)
+            self._keep_muscles(start + k, t.user_attrs.get(MUSCLE_PARTS_ATTR))
 
     def tell(self, batch, j: int, outcome: dict, when=None) -> None:
         super().tell(batch, j, outcome, when)
-        p = outcome["attrs"].get(MUSCLE_PARTS_ATTR)
-        if p is not None:
-            self.parts[batch.handles[j].number] = np.asarray(p, dtype=np.float64)
+        self._keep_muscles(batch.handles[j].number, outcome["attrs"].get(MUSCLE_PARTS_ATTR))
+
+    def _keep_muscles(self, number: int, parts) -> None:
+        """Record a finished trial's muscles: per block, whether it keeps its own constraints and
+        its part of each objective (the largest or the sum over the block's muscles)."""
+        rec = self.history[number]
+        if parts is None or not rec.complete or self.aggregates is None:
+            return
+        p = np.asarray(parts, dtype=np.float64)                                # [6, n_obj]
+        is_max = np.array([a == "max" for a in self.aggregates])
+        ok = np.array([self._violation(rec, cons) <= 0.0 for _, _, cons in self.blocks])
+        m = np.stack([np.where(is_max, p[list(mu)].max(axis=0), p[list(mu)].sum(axis=0))
+                      for mu in self.block_muscles])
+        self.muscles[number] = (ok, m)
 
     def _archives(self) -> list | None:
         """Per block: (trial numbers [n], objective parts [n, n_obj]) of the non-dominated muscles
         seen so far that keep their own constraints; None when a block has none."""
         import moocore
 
-        recs = [r for r in self.history if r.complete and r.number in self.parts]
-        if not recs:
+        numbers = np.array(sorted(self.muscles), dtype=int)                    # trial order
+        if not len(numbers):
             return None
-        parts = np.stack([self.parts[r.number] for r in recs])                # [n, 6, n_obj]
-        is_max = np.array([a == "max" for a in self.aggregates or ()])
+        ok = np.stack([self.muscles[n][0] for n in numbers])                   # [n, n_blocks]
+        m = np.stack([self.muscles[n][1] for n in numbers])                    # [n, n_blocks, n_obj]
         out = []
-        for (num, cat, cons), muscles in zip(self.blocks, self.block_muscles):
-            keep = np.array([self._violation(r, cons) <= 0.0 for r in recs])
+        for b in range(len(self.block_muscles)):
+            keep = ok[:, b]
             if not keep.any():
                 return None
-            sub = parts[keep][:, list(muscles), :]
-            m = np.where(is_max, sub.max(axis=1), sub.sum(axis=1))             # [n_keep, n_obj]
-            nd = moocore.is_nondominated(m)                                    # one of equal points
-            out.append((np.array([r.number for r, k in zip(recs, keep) if k])[nd], m[nd]))
+            mb = m[keep, b, :]
+            nd = moocore.is_nondominated(mb)                                   # one of equal points
+            out.append((numbers[keep][nd], mb[nd]))
         return out
 
     def _recombined(self, P: _Parents, archives: list) -> dict[str, Any] | None:
@@ -245,7 +252,7 @@ class DesignNSGAII(NativeNSGAII):
                             cats[k] = P.cats[i1][k]
                     continue
                 if len(num):
-                    x[num] = sbx(rng, x[num], x1[num], self.low[num], self.high[num], self.eta_c, self.sbx_prob_var)
+                    x[num] = sbx(rng, x[num], x1[num], self.low[num], self.high[num], self.eta_c)
                 for k in cat:
                     if rng.rand() < 0.5:
                         cats[k] = P.cats[i1][k]
@@ -253,9 +260,9 @@ class DesignNSGAII(NativeNSGAII):
 
     def _mutated(self, x: np.ndarray, cats: list, P: _Parents) -> dict[str, Any]:
         """Polynomial mutation of the coordinates, resampling of the sizes (each with probability
-        ``mutation_rate``/n), onto the grid where a coordinate has a step."""
+        1/n), onto the grid where a coordinate has a step."""
         rng = self.rng
-        x = polynomial_mutation(rng, x, self.low, self.high, self.mutation_rate / self.n_params, self.eta_m)
+        x = polynomial_mutation(rng, x, self.low, self.high, 1.0 / self.n_params, self.eta_m)
         for k, name in enumerate(self.cat_names):
             if rng.rand() < 1.0 / self.n_params:
                 choices = self.dists[name].choices
