@@ -51,3 +51,15 @@ def default_study_run(tmp_path_factory):
     r = run_cli("optimize", study, "--out", out, "--quiet", timeout=1200, env=blas)
     assert r.returncode == 0, r.stderr
     return out
+
+
+@pytest.fixture(scope="session")
+def ten_trial_run(tmp_path_factory):
+    """A finished run of the default study with 10 trials (no figures): a few seconds. Tests copy it
+    before they change it."""
+    out = tmp_path_factory.mktemp("ten_trials") / "run"
+    study = Path(__file__).resolve().parents[2] / "studies" / "default.yaml"
+    r = run_cli("optimize", study, "--trials", "10", "--no-figures", "--quiet", "--out", out)
+    assert r.returncode in (0, 3), r.stderr            # 3: nothing feasible in 10 trials — still a run folder
+    assert (out / "run.json").is_file() and (out / "study.journal").is_file() and (out / "report.md").is_file()
+    return out

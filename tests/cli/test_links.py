@@ -24,13 +24,8 @@ STUDY = Path(__file__).resolve().parents[2] / "studies" / "default.yaml"
 
 
 @pytest.fixture(scope="module")
-def run(tmp_path_factory):
-    """A finished run of the default study with 10 trials (no figures): a few seconds."""
-    out = tmp_path_factory.mktemp("links") / "run"
-    r = run_cli("optimize", STUDY, "--trials", "10", "--no-figures", "--quiet", "--out", out)
-    assert r.returncode in (0, 3), r.stderr            # 3: nothing feasible in 10 trials — still a run folder
-    assert (out / "run.json").is_file() and (out / "study.journal").is_file()
-    return out
+def run(ten_trial_run):
+    return ten_trial_run
 
 
 def _copy(run: Path, tmp_path: Path) -> Path:

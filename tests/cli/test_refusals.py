@@ -22,13 +22,8 @@ STUDY = Path(__file__).resolve().parents[2] / "studies" / "default.yaml"
 
 
 @pytest.fixture(scope="module")
-def run(tmp_path_factory):
-    """A finished run of the default study with 10 trials (no figures): a few seconds."""
-    out = tmp_path_factory.mktemp("refusals") / "run"
-    r = run_cli("optimize", STUDY, "--trials", "10", "--no-figures", "--quiet", "--out", out)
-    assert r.returncode in (0, 3), r.stderr            # 3: nothing feasible in 10 trials — still a run folder
-    assert (out / "report.md").is_file()
-    return out
+def run(ten_trial_run):
+    return ten_trial_run
 
 
 @pytest.fixture(scope="module")
