@@ -56,9 +56,11 @@ def test_tables(run):
 
 
 def test_resolved_study_reloads(run):
-    """The resolved study is the study as searched: the run's seed (3, given to the report) in it."""
+    """The resolved study is the study as searched: the run's seed (the one given to the report) in it."""
     study, _ = load_study(run.folder / "study.resolved.yaml")
-    assert study == run.study.model_copy(update={"optimizer": run.study.optimizer.model_copy(update={"seed": 3})})
+    seed = run.meta["seed"]
+    assert seed != run.study.optimizer.seed          # the case under test: the run's seed is not the file's
+    assert study == run.study.model_copy(update={"optimizer": run.study.optimizer.model_copy(update={"seed": seed})})
     data = yaml.safe_load((run.folder / "study.resolved.yaml").read_text())
     assert data["limits"]["min_moment_arm_m"] == 0.002 and data["optimizer"]["algorithm"] == "nsga2"
 
