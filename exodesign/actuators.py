@@ -24,6 +24,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from exodesign.errors import InputError
+from exodesign.numba_cache import njit
 
 numba: ModuleType | None
 try:  # numba is a hard dependency; the fallback keeps the pure-numpy path usable while debugging
@@ -139,8 +140,8 @@ def force_coefficients(pressure, diameter, braid_angle):
 #: numba's fast-math flags of every compiled kernel: only those that leave every finite result
 #: bit for bit as IEEE arithmetic gives it (no reassociation, no fused multiply-add, no reciprocal
 #: or function approximations), so a kernel gives the same numbers on every x86-64 or ARM CPU,
-#: whatever its vector width, and equals its numpy counterpart exactly. (numba's on-disk cache keys
-#: on each kernel's own file: a change here needs kinematics.py and pneumatics.py touched.)
+#: whatever its vector width, and equals its numpy counterpart exactly. (The kernels' cache key,
+#: :func:`exodesign.numba_cache.code_key`, holds these flags: a change compiles them again.)
 KERNEL_FASTMATH = frozenset({"nnan", "nsz"})
 
 
@@ -148,7 +149,7 @@ def _compiled_scalar(func):
     """numba-compile ``func`` (nopython, inlined into the kernel that calls it), if numba is there."""
     if numba is None:  # pragma: no cover
         return func
-    return numba.njit(fastmath=set(KERNEL_FASTMATH), cache=True, nogil=True, inline="always")(func)
+    return njit(fastmath=set(KERNEL_FASTMATH), nogil=True, inline="always")(func)
 
 
 @_compiled_scalar

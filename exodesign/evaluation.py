@@ -257,6 +257,42 @@ def margin_table(summary: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=list(MARGIN_COLUMNS))
 
 
+def _margin_rows(kc, ks, lt, sid, kmax, smax, gait: str) -> list[dict]:
+    """:func:`_margins_of` from arrays: the wearers' max contraction ``kc``, max stretch ``ks`` and
+    tendon ``lt`` [S, 6], their ids [S], the limits [6]."""
+    rows = []
+    for m, muscle in enumerate(MUSCLE_NAMES):
+        k_lim, s_lim = float(kmax[m]), float(smax[m])
+        ik, is_ = int(kc[:, m].argmax()), int(ks[:, m].argmax())
+        k, st = float(kc[ik, m]), float(ks[is_, m])
+        rows.append({
+            "muscle": muscle, "gait": gait,
+            "contraction_limit": k_lim, "max_contraction": k, "contraction_margin": k_lim - k,
+            "stretch_limit": s_lim, "max_stretch": st, "stretch_margin": s_lim - st,
+            "worst_contraction_subject": str(sid[ik]), "worst_stretch_subject": str(sid[is_]),
+            "min_tendon_length_m": float(lt[:, m].min()),
+        })
+    return rows
+
+
+def result_margin_table(result: EvaluationResult, limits: dict) -> pd.DataFrame:
+    """``margin_table(result.summary(limits))`` computed from the kinematics' peaks directly (the
+    same table, without the per-wearer summary)."""
+    kmax = np.asarray(limits["max_contraction"], float)
+    smax = np.asarray(limits["max_stretch"], float)
+    parts = []
+    for g, r in result.gaits.items():
+        kin, p = r.kinematics, r.kinematics.peaks()
+        parts.append((g, p.max_contraction[0], p.max_stretch[0], kin.tendon_length[0],
+                      np.asarray(r.gait.subjects["subject_id"]).astype(str)))
+    rows = []
+    for g, kc, ks, lt, sid in parts:
+        rows += _margin_rows(kc, ks, lt, sid, kmax, smax, g)
+    if len(parts) > 1:
+        rows += _margin_rows(*(np.concatenate([q[i] for q in parts]) for i in range(1, 5)), kmax, smax, "all")
+    return pd.DataFrame(rows, columns=list(MARGIN_COLUMNS))
+
+
 def muscle_limits(design: Design) -> dict:
     """Contraction and stretch limits [6] (fractions) of each muscle's catalogue size.
 
@@ -309,7 +345,7 @@ class EvaluationResult:
 
     def margins(self, limits: dict | None = None) -> pd.DataFrame:
         """Smallest limit margins over the wearers per gait × muscle (see ``margin_table``)."""
-        return margin_table(self.summary(limits))
+        return result_margin_table(self, muscle_limits(self.design) if limits is None else limits)
 
 
 def evaluate_design(design: Design, gaitsets) -> EvaluationResult:
@@ -327,11 +363,25 @@ def evaluate_design(design: Design, gaitsets) -> EvaluationResult:
 def reevaluate_extremes(design: Design, gaitsets: dict, chunk: int = 2000) -> tuple[np.ndarray, np.ndarray]:
     """Worst (over every subject of every gait) max contraction and max stretch [6] of a design,
     from the full per-sample kinematics (:func:`exodesign.kinematics.evaluate`), in subject chunks."""
-    kmax, smax = np.full(6, -np.inf), np.full(6, -np.inf)
+    kmax, smax = reevaluate_extremes_of([design], gaitsets, chunk)
+    return kmax[0], smax[0]
+
+
+def reevaluate_extremes_of(designs, gaitsets: dict, chunk: int = 2000) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`reevaluate_extremes` of B designs at once: [B, 6] each (designs × subjects evaluated in
+    batches of at most ``chunk`` design-subject pairs; the largest values do not depend on how)."""
+    designs = list(designs)
+    B = len(designs)
+    kmax, smax = np.full((B, 6), -np.inf), np.full((B, 6), -np.inf)
     for gs in gaitsets.values():
         angles, rates, heights = np.asarray(gs.angles), np.asarray(gs.rates), np.asarray(gs.height_m, float)
-        for s in range(0, len(heights), chunk):
-            k = evaluate(design, angles[s:s + chunk], rates=rates[s:s + chunk], heights=heights[s:s + chunk]).peaks()
-            kmax = np.maximum(kmax, k.max_contraction[0].max(axis=0))
-            smax = np.maximum(smax, k.max_stretch[0].max(axis=0))
+        S = len(heights)
+        per = max(1, chunk // max(1, S))               # designs per batch with every subject
+        step = S if per > 1 or S <= chunk else chunk   # subjects per batch
+        for b0 in range(0, B, per):
+            for s in range(0, S, step):
+                k = evaluate(designs[b0:b0 + per], angles[s:s + step], rates=rates[s:s + step],
+                             heights=heights[s:s + step]).peaks()
+                kmax[b0:b0 + per] = np.maximum(kmax[b0:b0 + per], k.max_contraction.max(axis=1))
+                smax[b0:b0 + per] = np.maximum(smax[b0:b0 + per], k.max_stretch.max(axis=1))
     return kmax, smax

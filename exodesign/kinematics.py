@@ -38,6 +38,7 @@ from .actuators import KERNEL_FASTMATH, force_coefficients, tondu_lopez_force
 from .anthropometry import HEIGHT_RATIOS
 from .errors import InputError
 from .geometry import MUSCLE_JOINT, Design, Muscle, muscle_segments
+from .numba_cache import kernel_array, njit
 
 numba: ModuleType | None
 try:  # numba is a hard dependency; the fallback keeps the pure-numpy path usable while debugging
@@ -515,7 +516,7 @@ def _peaks_numpy(a, b, c, cos, sin, rate):
 
 
 if numba is not None:
-    @numba.njit(fastmath=set(KERNEL_FASTMATH), cache=True, nogil=True, inline="always")
+    @njit(fastmath=set(KERNEL_FASTMATH), nogil=True, inline="always")
     def _muscle_coefficients(ps, pf, ds, df, bi, m, h, ct, st, j):  # pragma: no cover - compiled
         """(a, b, c, const) of muscle m of design bi at height ratio h (see module docs)."""
         NP = ps.shape[2]
@@ -552,7 +553,7 @@ if numba is not None:
             return aa, bp, -cp, const
         return aa, bp, cp, const
 
-    @numba.njit(parallel=True, fastmath=set(KERNEL_FASTMATH), cache=True, nogil=True)
+    @njit(parallel=True, fastmath=set(KERNEL_FASTMATH), nogil=True)
     def _peaks_kernel(ps, pf, ds, df, cos_tilt, sin_tilt, href, heights, cos, sin, rate, joint, sign,
                       lmax, lmin, lstand, vmax, rmin):  # pragma: no cover - compiled
         """Fused coefficients + cycle reduction per (design, subject, muscle); see module docs.
@@ -591,9 +592,9 @@ if numba is not None:
                 vmax[bi, s, m] = 0.5 * np.sqrt(wv)
                 rmin[bi, s, m] = 0.5 * np.sqrt(rm) if rm >= 0.0 else -0.5 * np.sqrt(-rm)
 
-    # tondu_lopez_force is inlined from actuators.py: numba's on-disk cache keys on this file only,
-    # so a change there needs this file touched (or __pycache__/*.nbi cleared) to recompile.
-    @numba.njit(parallel=True, fastmath=set(KERNEL_FASTMATH), cache=True, nogil=True)
+    # tondu_lopez_force is inlined from actuators.py: the cache key (numba_cache.code_key) holds
+    # that file's text too, so an edit there compiles this kernel again.
+    @njit(parallel=True, fastmath=set(KERNEL_FASTMATH), nogil=True)
     def _capacity_kernel(ps, pf, ds, df, tilt, href, heights, cos, sin, window, m, sign,
                          rest, tendon, area_p, fa, fb, fk, clip, out):  # pragma: no cover - compiled
         """min over the window of (sign·r)₊·F(κ) per (design, subject) for muscle m (r unclipped
@@ -629,9 +630,11 @@ def _kernel_peaks(batch: DesignBatch, prep: PreparedGait) -> tuple[np.ndarray, .
     """The peak kernel's (L max, L min, L standing, |v| max, r min) [B, S, 6] of a batch's geometry."""
     shape = (batch.n_designs, prep.n_subjects, 6)
     out = tuple(np.empty(shape) for _ in range(5))
-    _peaks_kernel(batch.prox_scaled, batch.prox_fixed, batch.dist_scaled, batch.dist_fixed,
-                  np.cos(batch.pelvic_tilt), np.sin(batch.pelvic_tilt), batch.reference_height, prep.heights,
-                  prep.cos, prep.sin, prep.rate, MUSCLE_JOINT, ACTION_SIGN, *out)
+    f = kernel_array                       # inputs read-only float64 / int64 C arrays: one signature
+    _peaks_kernel(f(batch.prox_scaled), f(batch.prox_fixed), f(batch.dist_scaled), f(batch.dist_fixed),
+                  f(np.cos(batch.pelvic_tilt)), f(np.sin(batch.pelvic_tilt)), f(batch.reference_height),
+                  f(prep.heights), f(prep.cos), f(prep.sin), f(prep.rate), f(MUSCLE_JOINT, np.int64),
+                  f(ACTION_SIGN), *out)
     return out
 
 
@@ -761,11 +764,11 @@ def torque_capacity(designs, gait, muscle: int, rest_length, tendon_length, wind
     p, D, alpha, kk = vec(pressure), vec(diameter), vec(braid_angle), vec(k)
     area_p, fa, fb = force_coefficients(p, D, alpha)
     out = np.empty((B, prep.n_subjects))
-    _capacity_kernel(batch.prox_scaled, batch.prox_fixed, batch.dist_scaled, batch.dist_fixed,
-                     batch.pelvic_tilt, batch.reference_height, prep.heights, prep.cos, prep.sin,
-                     np.ascontiguousarray(window, dtype=np.bool_), int(muscle), float(ACTION_SIGN[muscle]),
-                     vec(rest_length), np.ascontiguousarray(tendon_length, np.float64), area_p, fa, fb, kk,
-                     bool(clip_moment_arm), out)
+    f = kernel_array                       # inputs read-only C arrays, scalars int64/float64/bool: one signature
+    _capacity_kernel(f(batch.prox_scaled), f(batch.prox_fixed), f(batch.dist_scaled), f(batch.dist_fixed),
+                     f(batch.pelvic_tilt), f(batch.reference_height), f(prep.heights), f(prep.cos), f(prep.sin),
+                     f(window, np.bool_), int(muscle), float(ACTION_SIGN[muscle]), f(vec(rest_length)),
+                     f(tendon_length), f(area_p), f(fa), f(fb), f(kk), bool(clip_moment_arm), out)
     return out
 
 

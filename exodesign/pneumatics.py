@@ -31,6 +31,7 @@ from .assistance import JOINTS, asked_moments
 from .errors import DesignError
 from .geometry import MUSCLE_NAMES, Design
 from .kinematics import PreparedGait, as_batch, evaluate, numba
+from .numba_cache import kernel_array, njit
 from .pressures import assistance_reached, design_pressures, joint_work
 from .valves import C_UNIT, conductance_for_profile
 
@@ -176,7 +177,7 @@ if numba is not None:
 
     _FM = set(KERNEL_FASTMATH) - {"nnan"}      # this kernel meets NaN and inf
 
-    @numba.njit(fastmath=_FM, cache=True, nogil=True, inline="always")
+    @njit(fastmath=_FM, nogil=True, inline="always")
     def _phi(r, b, inv_1mb):  # pragma: no cover - compiled
         """ISO 6358-1 flow factor, m = 0.5 (inv_1mb = 1/(1 − b))."""
         if r <= b:
@@ -186,7 +187,7 @@ if numba is not None:
             return 0.0
         return np.sqrt(1.0 - x * x)
 
-    @numba.njit(fastmath=_FM, cache=True, nogil=True, inline="always")
+    @njit(fastmath=_FM, nogil=True, inline="always")
     def _sample(aa, bb, cc, const, co, si, l0, inv_l0, lt, area, fa, fb, fk, cos_a0, vol_k):  # pragma: no cover
         """(moment arm r [m], force per pressure g [N/Pa], volume V [m³]) of one muscle at one sample;
         inv_l0 = 1/l0, vol_k = π D₀² l₀/(4 sin²α₀ cos α₀)."""
@@ -198,7 +199,7 @@ if numba is not None:
         c = min((1.0 - kappa) * cos_a0, 1.0)
         return r, g, vol_k * (1.0 - c * c) * c
 
-    @numba.njit(fastmath=_FM, cache=True, nogil=True, inline="always")
+    @njit(fastmath=_FM, nogil=True, inline="always")
     def _step(p, v, p0, v0, ps_abs, inv_ps, b_crit, inv_1mb, flow_unit, c_fill, c_exh):  # pragma: no cover
         """A muscle's step from gauge p0 [Pa], volume v0 [m³] to p, v: (Δ(p_abs V) and the adiabatic
         V dp + γ p_abs dV at the mid-point [Pa·m³], and the running largest Δ(p_abs V) over the
@@ -218,7 +219,7 @@ if numba is not None:
                 c_exh = -d / unit if unit > 0.0 else np.inf
         return d, dm, c_fill, c_exh
 
-    @numba.njit(parallel=True, fastmath=_FM, cache=True, nogil=True)
+    @njit(parallel=True, fastmath=_FM, nogil=True)
     def _pneumatic_kernel(ps, pf, ds, df, tilt, href, heights, cos, sin, asked, duration, rest, tendon,
                           area, fa, fb, fk, pmax, cos_a0, vol_k, p_min, p_supply, b_crit, temperature,
                           air_iso, air_adi, c_fill, c_exh, p_peak, reached, need_ratio, cannot):  # pragma: no cover
@@ -342,14 +343,16 @@ def pneumatic_summary(designs, gait: PreparedGait, asked, duration_s, rest_lengt
         raise ValueError("asked moments hold NaN (wearers without moments where assistance is asked)")
     out = {n: np.empty((B, S, 6)) for n in ("air_iso", "air_adi", "c_fill", "c_exh", "p_peak")}
     out3 = {n: np.empty((B, S, 3)) for n in ("reached", "need_ratio", "cannot")}
-    _pneumatic_kernel(batch.prox_scaled, batch.prox_fixed, batch.dist_scaled, batch.dist_fixed,
-                      batch.pelvic_tilt, batch.reference_height, gait.heights, gait.cos, gait.sin, tau,
-                      np.ascontiguousarray(np.broadcast_to(np.asarray(duration_s, np.float64), (S,))),
-                      per(rest_length), np.ascontiguousarray(np.broadcast_to(tendon_length, (B, S, 6)), np.float64),
-                      np.pi * D * D / 4.0, 3.0 / np.tan(alpha) ** 2, 1.0 / np.sin(alpha) ** 2, kk, pmax,
-                      np.cos(alpha), np.pi * D * D / (4.0 * np.sin(alpha) ** 2 * np.cos(alpha)), float(min_pressure), float(supply_pressure),
-                      float(critical_ratio), float(temperature), out["air_iso"], out["air_adi"], out["c_fill"],
-                      out["c_exh"], out["p_peak"], out3["reached"], out3["need_ratio"], out3["cannot"])
+    f = kernel_array                       # inputs read-only float64 C arrays: one signature
+    _pneumatic_kernel(f(batch.prox_scaled), f(batch.prox_fixed), f(batch.dist_scaled), f(batch.dist_fixed),
+                      f(batch.pelvic_tilt), f(batch.reference_height), f(gait.heights), f(gait.cos), f(gait.sin),
+                      f(tau), f(np.broadcast_to(np.asarray(duration_s, np.float64), (S,))), f(per(rest_length)),
+                      f(np.broadcast_to(tendon_length, (B, S, 6))), f(np.pi * D * D / 4.0),
+                      f(3.0 / np.tan(alpha) ** 2), f(1.0 / np.sin(alpha) ** 2), f(kk), f(pmax), f(np.cos(alpha)),
+                      f(np.pi * D * D / (4.0 * np.sin(alpha) ** 2 * np.cos(alpha))), float(min_pressure),
+                      float(supply_pressure), float(critical_ratio), float(temperature), out["air_iso"],
+                      out["air_adi"], out["c_fill"], out["c_exh"], out["p_peak"], out3["reached"],
+                      out3["need_ratio"], out3["cannot"])
     return PneumaticSummary(air_isothermal=out["air_iso"], air_adiabatic=out["air_adi"],
                             conductance_fill=out["c_fill"], conductance_exhaust=out["c_exh"],
                             peak_pressure=out["p_peak"], reached=out3["reached"], need_ratio=out3["need_ratio"],

@@ -28,9 +28,11 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy.stats import norm, qmc
 
+from .actuators import KERNEL_FASTMATH
 from .anthropometry import HEIGHT_RATIOS
-from .geometry import SEGMENTS, Design, muscle_segments
-from .kinematics import DesignBatch, peaks
+from .geometry import MUSCLE_JOINT, SEGMENTS, Design, muscle_segments
+from .kinematics import DesignBatch, concat_prepared, numba, peaks
+from .numba_cache import kernel_array, njit
 from .sizing import LIMIT_TOLERANCE, draws_left_out
 
 __all__ = ["FitDraws", "PointMap", "point_map", "draw_fit_errors", "displace", "draw_path_lengths", "fit_shares",
@@ -220,9 +222,117 @@ class FitShares:
         return 100.0 * q.max(axis=1)
 
 
-def draw_path_lengths(batch: DesignBatch, draws: FitDraws, points: PointMap, prepared_gaits,
-                      chunk: int = 8192) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Longest, shortest and standing path length of every muscle of every wearer in every draw.
+if numba is not None:
+    @njit(parallel=True, fastmath=set(KERNEL_FASTMATH), nogil=True)
+    def _lengths_kernel(ps, pf, ds, df, cos_tilt, sin_tilt, href, heights, cos, sin, joint,
+                        lmax, lmin, lstand):  # pragma: no cover - compiled
+        """Longest, shortest and standing path length per (design, draw, subject, muscle) [B, D, S, 6]
+        of the displaced geometries, laid out draws last: ps, pf, ds, df [B, 6, N, 2, D], cos_tilt,
+        sin_tilt, href [B, D]. The path-length part of :func:`exodesign.kinematics._peaks_kernel`
+        (its ``_muscle_coefficients``, then the sweep over the samples), the same operations in the
+        same order for every draw (the extremes taken in another order: exact). The D draws of one
+        design and wearer go together, four samples a sweep: every inner loop runs over the draws
+        (vector code)."""
+        B, M, NP, _, D = ps.shape
+        ND = ds.shape[2]
+        S = heights.shape[0]
+        T = cos.shape[2]
+        for bs in numba.prange(B * S):
+            b = bs // S
+            s = bs - b * S
+            h = np.empty(D)
+            x0 = np.empty(D)
+            z0 = np.empty(D)
+            px = np.empty(D)
+            pz = np.empty(D)
+            cst = np.empty(D)
+            distal = np.empty(D)
+            aa = np.empty(D)
+            bb = np.empty(D)
+            cc = np.empty(D)
+            hi = np.empty(D)
+            lo = np.empty(D)
+            for d in range(D):
+                h[d] = heights[s] / href[b, d]
+            for m in range(M):
+                j = joint[m]
+                # the coefficients (kinematics._muscle_coefficients, draw by draw)
+                for d in range(D):
+                    x0[d] = h[d] * ps[b, m, 0, 0, d] + pf[b, m, 0, 0, d]
+                    z0[d] = h[d] * ps[b, m, 0, 1, d] + pf[b, m, 0, 1, d]
+                    cst[d] = 0.0
+                for k in range(1, NP):
+                    for d in range(D):
+                        x1 = h[d] * ps[b, m, k, 0, d] + pf[b, m, k, 0, d]
+                        z1 = h[d] * ps[b, m, k, 1, d] + pf[b, m, k, 1, d]
+                        cst[d] += np.sqrt((x1 - x0[d]) ** 2 + (z1 - z0[d]) ** 2)
+                        x0[d] = x1
+                        z0[d] = z1
+                for d in range(D):
+                    px[d] = x0[d]
+                    pz[d] = z0[d]
+                    x0[d] = h[d] * ds[b, m, 0, 0, d] + df[b, m, 0, 0, d]
+                    z0[d] = h[d] * ds[b, m, 0, 1, d] + df[b, m, 0, 1, d]
+                    aa[d] = x0[d]                  # (qx, qz held in aa, bb until the distal chain is done)
+                    bb[d] = z0[d]
+                    distal[d] = 0.0
+                for k in range(1, ND):
+                    for d in range(D):
+                        x1 = h[d] * ds[b, m, k, 0, d] + df[b, m, k, 0, d]
+                        z1 = h[d] * ds[b, m, k, 1, d] + df[b, m, k, 1, d]
+                        distal[d] += np.sqrt((x1 - x0[d]) ** 2 + (z1 - z0[d]) ** 2)
+                        x0[d] = x1
+                        z0[d] = z1
+                for d in range(D):
+                    cst[d] += distal[d]
+                    qx = aa[d]
+                    qz = bb[d]
+                    aa[d] = px[d] * px[d] + pz[d] * pz[d] + qx * qx + qz * qz
+                    bp = -2.0 * (px[d] * qx + pz[d] * qz)
+                    cp = -2.0 * (pz[d] * qx - px[d] * qz)
+                    if j == 0:      # hip: ψ = θ + αp
+                        bb[d] = bp * cos_tilt[b, d] + cp * sin_tilt[b, d]
+                        cc[d] = cp * cos_tilt[b, d] - bp * sin_tilt[b, d]
+                    elif j == 1:    # knee: ψ = −θ
+                        bb[d] = bp
+                        cc[d] = -cp
+                    else:
+                        bb[d] = bp
+                        cc[d] = cp
+                    hi[d] = -np.inf
+                    lo[d] = np.inf
+                # the sweep over the samples
+                t = 0
+                while t + 4 <= T:
+                    c0, s0 = cos[s, j, t], sin[s, j, t]
+                    c1, s1 = cos[s, j, t + 1], sin[s, j, t + 1]
+                    c2, s2 = cos[s, j, t + 2], sin[s, j, t + 2]
+                    c3, s3 = cos[s, j, t + 3], sin[s, j, t + 3]
+                    for d in range(D):
+                        u0 = aa[d] + bb[d] * c0 + cc[d] * s0
+                        u1 = aa[d] + bb[d] * c1 + cc[d] * s1
+                        u2 = aa[d] + bb[d] * c2 + cc[d] * s2
+                        u3 = aa[d] + bb[d] * c3 + cc[d] * s3
+                        hi[d] = max(hi[d], max(max(u0, u1), max(u2, u3)))
+                        lo[d] = min(lo[d], min(min(u0, u1), min(u2, u3)))
+                    t += 4
+                while t < T:
+                    co, si = cos[s, j, t], sin[s, j, t]
+                    for d in range(D):
+                        u = aa[d] + bb[d] * co + cc[d] * si
+                        hi[d] = max(hi[d], u)
+                        lo[d] = min(lo[d], u)
+                    t += 1
+                for d in range(D):
+                    lmax[b, d, s, m] = cst[d] + np.sqrt(max(hi[d], 0.0))
+                    lmin[b, d, s, m] = cst[d] + np.sqrt(max(lo[d], 0.0))
+                    lstand[b, d, s, m] = cst[d] + np.sqrt(max(aa[d] + bb[d], 0.0))
+
+
+def draw_path_lengths(batch: DesignBatch, draws: FitDraws, points: PointMap,
+                      prepared_gaits) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Longest, shortest and standing path length of every muscle of every wearer in every draw
+    (those of :func:`exodesign.kinematics.peaks` on the :func:`displace`-d designs, bit for bit).
 
     Parameters
     ----------
@@ -235,23 +345,28 @@ def draw_path_lengths(batch: DesignBatch, draws: FitDraws, points: PointMap, pre
     (path_length_max, path_length_min, path_length_standing), each ndarray [B, D, S, 6] m
     """
     B, D = batch.n_designs, draws.n_draws
-    displaced = displace(batch, draws, points)
-    S = sum(g.n_subjects for g in prepared_gaits)
-    out = (np.empty((B, D, S, 6)), np.empty((B, D, S, 6)), np.empty((B, D, S, 6)))
-    rows_per_chunk = max(1, chunk // max(1, D)) * D
-    for start in range(0, B * D, rows_per_chunk):
-        stop = min(B * D, start + rows_per_chunk)
-        b0, b1 = start // D, stop // D
-        pk = [peaks(_rows(displaced, start, stop), g) for g in prepared_gaits]
-        for arr, name in zip(out, ("path_length_max", "path_length_min", "path_length_standing")):
-            arr[b0:b1] = np.concatenate([getattr(p, name) for p in pk], axis=1).reshape(b1 - b0, D, S, 6)
+    d = displace(batch, draws, points)
+    prep = concat_prepared(prepared_gaits)
+    S = prep.n_subjects
+    if numba is None:  # pragma: no cover
+        pk = peaks(d, prep)
+        shaped = lambda a: np.asarray(a).reshape(B, D, S, 6)  # noqa: E731
+        return shaped(pk.path_length_max), shaped(pk.path_length_min), shaped(pk.path_length_standing)
+    out: tuple[np.ndarray, np.ndarray, np.ndarray] = (np.empty((B, D, S, 6)), np.empty((B, D, S, 6)),
+                                                      np.empty((B, D, S, 6)))
+    f = kernel_array                       # inputs read-only float64 / int64 C arrays: one signature
+    last = lambda a: f(np.moveaxis(a.reshape((B, D) + a.shape[1:]), 1, -1))  # noqa: E731  (row b·D + d → [b, …, d])
+    _lengths_kernel(last(d.prox_scaled), last(d.prox_fixed), last(d.dist_scaled), last(d.dist_fixed),
+                    f(np.cos(d.pelvic_tilt).reshape(B, D)), f(np.sin(d.pelvic_tilt).reshape(B, D)),
+                    f(d.reference_height.reshape(B, D)), f(prep.heights), f(prep.cos), f(prep.sin),
+                    f(MUSCLE_JOINT, np.int64), *out)
     return out
 
 
 def fit_shares(batch: DesignBatch, draws: FitDraws, points: PointMap, prepared_gaits, *, rest_length,
                max_contraction, max_stretch, tendon_mode: str, tendon_length=None,
-               standing_length_change=None, tolerance: float = LIMIT_TOLERANCE, chunk: int = 8192,
-               lengths=None) -> FitShares:
+               standing_length_change=None, tolerance: float = LIMIT_TOLERANCE, lengths=None,
+               engine: str = "numba") -> FitShares:
     """Per design, wearer and draw: does every muscle stay inside its limits?
 
     Parameters
@@ -267,38 +382,78 @@ def fit_shares(batch: DesignBatch, draws: FitDraws, points: PointMap, prepared_g
     tolerance : a value this close beyond a limit counts as within (rounding of optimally sized
         muscles)
     lengths : the :func:`draw_path_lengths` of these designs, when the caller has them
+    engine : "numba" (one pass over the draws) or "numpy" (the same numbers, bit for bit)
 
     Returns
     -------
     FitShares
     """
     B = batch.n_designs
-    Lmax, Lmin, L0 = lengths if lengths is not None else draw_path_lengths(batch, draws, points, prepared_gaits, chunk)
-    rl = np.asarray(rest_length, float)[:, None, None, :]
+    Lmax, Lmin, L0 = lengths if lengths is not None else draw_path_lengths(batch, draws, points, prepared_gaits)
+    rl = np.asarray(rest_length, float).reshape(B, 6)
     if tendon_mode == "refit":
-        lt = L0 - rl * (1.0 + np.asarray(standing_length_change, float)[:, None, None, :])
+        shift = rl * (1.0 + np.asarray(standing_length_change, float).reshape(B, 6))     # l0·(1 + ε0) [B, 6] m
+        tendon = np.zeros((B, 1, 6))
     elif tendon_mode == "keep":
-        lt = np.asarray(tendon_length, float)[:, None, :, :]
+        shift = np.zeros((B, 6))
+        tendon = np.broadcast_to(np.asarray(tendon_length, float), (B,) + np.shape(Lmax)[2:])
     else:
         raise ValueError(f"tendon_mode must be refit or keep, got {tendon_mode!r}")
-    kap = (rl - (Lmin - lt)) / rl
-    st = (Lmax - lt - rl) / rl
-    kmax = np.asarray(max_contraction, float).reshape(B, 1, 1, 6)
-    smax = np.asarray(max_stretch, float).reshape(B, 1, 1, 6)
-    excess = np.maximum.reduce([np.where(np.isnan(kmax), -np.inf, kap - kmax - tolerance),
-                                np.where(np.isnan(smax), -np.inf, st - smax - tolerance),
-                                np.broadcast_to((-lt - tolerance) / rl, kap.shape)]).max(axis=3)
+    kmax = np.asarray(max_contraction, float).reshape(B, 6)
+    smax = np.asarray(max_stretch, float).reshape(B, 6)
+    if engine == "numba" and numba is not None:
+        D, S = np.shape(Lmax)[1:3]
+        excess, kap_max, st_max = np.empty((B, D, S)), np.empty((B, 6)), np.empty((B, 6))
+        f = kernel_array
+        _fit_kernel(f(Lmax), f(Lmin), f(L0), f(rl), f(shift), f(tendon), tendon_mode == "refit", f(kmax), f(smax),
+                    f(np.isnan(kmax), np.bool_), f(np.isnan(smax), np.bool_), float(tolerance), excess, kap_max, st_max)
+    elif engine in ("numpy", "numba"):
+        excess, kap_max, st_max = _fit_numpy(Lmax, Lmin, L0, rl, shift, tendon, tendon_mode == "refit", kmax, smax,
+                                             tolerance)
+    else:
+        raise ValueError(f"engine must be 'numba' or 'numpy', got {engine!r}")
     within = excess <= 0.0
-    return FitShares(within=within, share=within.mean(axis=1), worst_contraction=kap.max(axis=(1, 2)),
-                     worst_stretch=st.max(axis=(1, 2)), excess=excess)
+    return FitShares(within=within, share=within.mean(axis=1), worst_contraction=kap_max, worst_stretch=st_max,
+                     excess=excess)
 
 
-def _rows(batch: DesignBatch, start: int, stop: int) -> DesignBatch:
-    """Rows start:stop of a DesignBatch."""
-    sl = slice(start, stop)
-    return replace(batch, prox_scaled=batch.prox_scaled[sl], prox_fixed=batch.prox_fixed[sl],
-                   dist_scaled=batch.dist_scaled[sl], dist_fixed=batch.dist_fixed[sl],
-                   pelvic_tilt=batch.pelvic_tilt[sl], reference_height=batch.reference_height[sl],
-                   rest_length=batch.rest_length[sl], tendon_length=batch.tendon_length[sl],
-                   standing_length_change=None if batch.standing_length_change is None
-                   else batch.standing_length_change[sl])
+def _fit_numpy(Lmax, Lmin, L0, rl, shift, tendon, refit: bool, kmax, smax, tolerance):
+    """:func:`fit_shares`' reduction in numpy: (excess [B, D, S], worst contraction [B, 6], worst
+    stretch [B, 6])."""
+    r = rl[:, None, None, :]
+    lt = L0 - shift[:, None, None, :] if refit else tendon[:, None, :, :]
+    kap = (r - (Lmin - lt)) / r
+    st = (Lmax - lt - r) / r
+    k4, s4 = kmax[:, None, None, :], smax[:, None, None, :]
+    excess = np.maximum.reduce([np.where(np.isnan(k4), -np.inf, kap - k4 - tolerance),
+                                np.where(np.isnan(s4), -np.inf, st - s4 - tolerance),
+                                np.broadcast_to((-lt - tolerance) / r, kap.shape)]).max(axis=3)
+    return excess, kap.max(axis=(1, 2)), st.max(axis=(1, 2))
+
+
+if numba is not None:
+    @njit(parallel=True, fastmath=set(KERNEL_FASTMATH), nogil=True)
+    def _fit_kernel(Lmax, Lmin, L0, rl, shift, tendon, refit, kmax, smax, k_off, s_off, tol,
+                    excess, kap_max, st_max):  # pragma: no cover - compiled
+        """:func:`_fit_numpy` in one pass per design: the same operations in the same order (the
+        maxima in another, which is exact)."""
+        B, D, S, M = Lmax.shape
+        for b in numba.prange(B):
+            for m in range(M):
+                kap_max[b, m] = -np.inf
+                st_max[b, m] = -np.inf
+            for d in range(D):
+                for s in range(S):
+                    worst = -np.inf
+                    for m in range(M):
+                        r = rl[b, m]
+                        lt = L0[b, d, s, m] - shift[b, m] if refit else tendon[b, s, m]
+                        kap = (r - (Lmin[b, d, s, m] - lt)) / r
+                        st = (Lmax[b, d, s, m] - lt - r) / r
+                        e = -np.inf if k_off[b, m] else kap - kmax[b, m] - tol
+                        e = max(e, -np.inf if s_off[b, m] else st - smax[b, m] - tol)
+                        e = max(e, (-lt - tol) / r)
+                        worst = max(worst, e)
+                        kap_max[b, m] = max(kap_max[b, m], kap)
+                        st_max[b, m] = max(st_max[b, m], st)
+                    excess[b, d, s] = worst

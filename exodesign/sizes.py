@@ -41,9 +41,15 @@ combinatorics; :func:`~exodesign.cover.brute_force_cover` enumerates subsets, th
 
 Everything here is pure (arrays and problems in, results out); :func:`size_chart` is the entry
 point, :func:`check_fixed_design` evaluates one design with fixed rest lengths across heights.
+The intervals share their wearers: each wearer's peaks (:func:`exodesign.kinematics.shared_peaks`)
+and fit draws' path lengths (:class:`GroupDraws`) are computed once per candidate, the same
+numbers as on the whole interval. Each candidate's rows of T depend on its geometry alone, so
+some can be computed ahead (:func:`chart_rows`, given to :func:`size_chart` as ``known``).
 """
 from __future__ import annotations
 
+import functools
+import hashlib
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -53,6 +59,7 @@ from .cover import certificate, greedy_cover, servable
 from .gait.population import concat_gaitsets, rescale_gaitset, take_subjects
 from .geometry import MUSCLE_NAMES
 from .kinematics import concat_prepared, prepare_gait, shared_peaks
+from .robustness import draw_path_lengths
 from .sizing import BOUND_TEXT, SizingLimits, rest_length_bounds
 
 MODES = ("rescale", "binned")
@@ -119,8 +126,9 @@ def group_complete(group: dict) -> bool:
     return all(gs is not None and gs.n_subjects > 0 for gs in group.values())
 
 
-def problem_on(problem, groups):
-    """The study's problem on the union of the subjects of ``groups`` (every gait present)."""
+def problem_on(problem, groups, draws: GroupDraws | None = None):
+    """The study's problem on the union of the subjects of ``groups`` (every gait present);
+    ``draws``: its fit draws' path lengths taken group by group from there (the same numbers)."""
     from .optimize.problem import Problem
 
     gaits, prepared = {}, {}
@@ -130,8 +138,104 @@ def problem_on(problem, groups):
             raise ValueError(f"no {g} subject in these heights")
         gaits[g] = concat_gaitsets(sets)
         prepared[g] = concat_prepared(prepare_gait(gs) for gs in sets)     # each group's once (shared_peaks)
-    return Problem(problem.study, problem.space, gaits, fit_draws=problem.fit_draws,
-                   assist_tables=problem.assist_tables, prepared=prepared)
+    if draws is None or problem.fit_draws is None:
+        return Problem(problem.study, problem.space, gaits, fit_draws=problem.fit_draws,
+                       assist_tables=problem.assist_tables, prepared=prepared)
+    pb = _group_problem_class()(problem.study, problem.space, gaits, fit_draws=problem.fit_draws,
+                                assist_tables=problem.assist_tables, prepared=prepared)
+    pb.group_draws, pb.groups = draws, list(groups)
+    return pb
+
+
+@functools.lru_cache(maxsize=None)
+def _group_problem_class():
+    """A Problem on a union of grid groups whose fit-draw path lengths come from a GroupDraws."""
+    from .optimize.problem import Problem
+
+    class GroupProblem(Problem):
+        group_draws: GroupDraws
+        groups: list
+
+        def drawn_path_lengths(self, batch, prepared: list) -> tuple:
+            return self.group_draws.lengths(batch, self.groups)
+
+    return GroupProblem
+
+
+def _row_key(batch, b: int) -> bytes:
+    """A digest of what the path lengths of row ``b`` of a DesignBatch depend on (its geometry)."""
+    h = hashlib.blake2b(digest_size=20)
+    for name in ("prox_scaled", "prox_fixed", "dist_scaled", "dist_fixed", "pelvic_tilt", "reference_height"):
+        a = np.ascontiguousarray(getattr(batch, name)[b], dtype=np.float64)
+        h.update(str(a.shape).encode())
+        h.update(a.tobytes())
+    return h.digest()
+
+
+def _take_rows(batch, rows):
+    """The DesignBatch of rows ``rows`` [k] of ``batch``."""
+    rows = np.asarray(rows, dtype=np.intp)
+    B = batch.n_designs
+
+    def take(a):        # an array of one row stands for every row (as ``DesignSpaceMap.to_batch``'s ε0)
+        return None if a is None else (a if len(a) == 1 and B != 1 else np.ascontiguousarray(a[rows]))
+
+    names = ("prox_scaled", "prox_fixed", "dist_scaled", "dist_fixed", "pelvic_tilt", "reference_height",
+             "rest_length", "tendon_length", "standing_length_change")
+    return replace(batch, **{n: take(getattr(batch, n)) for n in names})
+
+
+class GroupDraws:
+    """The fit draws' path lengths (:func:`exodesign.robustness.draw_path_lengths`) of geometries on
+    the wearers of each grid group, each (geometry, group, gait) computed once: the size chart's
+    height intervals are unions of the same groups and evaluate the same candidate geometries.
+
+    :meth:`lengths` gives the arrays [B, D, S, 6] m of a :func:`problem_on` problem's wearers (per
+    gait, the groups in order), the numbers of one call on all of them (each row of a batch and
+    each wearer is computed on its own). Memory: 3 · D · S · 6 floats per geometry and group.
+    """
+
+    def __init__(self, problem, groups):
+        self.draws, self.points = problem.fit_draws, problem.points
+        self.gait_names = list(problem.gaits)
+        self.groups = list(groups)                       # held: their ids stay theirs
+        self.index = {id(grp): k for k, grp in enumerate(self.groups)}
+        self.memo: dict = {}          # (group, gait) → ({geometry: row}, 3 arrays [rows, D, S, 6])
+        self.kernel_calls = 0
+
+    def _part(self, batch, keys, k: int, g: str) -> tuple:
+        """(3 arrays [n, D, S_kg, 6], the row of each of the batch's rows ``keys`` in them) on group
+        k's wearers of gait g."""
+        rows, arrays = self.memo.get((k, g), ({}, None))
+        todo = [key for key in dict.fromkeys(keys) if key not in rows]
+        if todo:
+            new = draw_path_lengths(_take_rows(batch, [keys.index(key) for key in todo]), self.draws, self.points,
+                                    [prepare_gait(self.groups[k][g])])
+            self.kernel_calls += 1
+            rows = {**rows, **{key: len(rows) + n for n, key in enumerate(todo)}}
+            arrays = new if arrays is None else tuple(np.concatenate([a, b]) for a, b in zip(arrays, new))
+            self.memo[(k, g)] = (rows, arrays)
+        return arrays, [rows[key] for key in keys]
+
+    def lengths(self, batch, groups) -> tuple:
+        """(longest, shortest, standing) [B, D, S, 6] m of ``batch`` on the wearers of ``groups``."""
+        keys = [_row_key(batch, b) for b in range(batch.n_designs)]
+        parts = [self._part(batch, keys, self.index[id(grp)], g)
+                 for g in self.gait_names for grp in groups if grp.get(g) is not None]
+        S = sum(arrays[0].shape[2] for arrays, _ in parts)
+        out = tuple(np.empty((len(keys), self.draws.n_draws, S, 6)) for _ in range(3))
+        s0 = 0
+        for arrays, at in parts:
+            s1 = s0 + arrays[0].shape[2]
+            whole = at == list(range(at[0], at[0] + len(at)))
+            for q in range(3):
+                if whole:                                  # the usual case: the rows in their order
+                    out[q][:, :, s0:s1] = arrays[q][at[0]:at[0] + len(at)]
+                else:
+                    for b, r in enumerate(at):
+                        out[q][b, :, s0:s1] = arrays[q][r]
+            s0 = s1
+        return out
 
 
 def with_tendon_rule(problem, tendon: str | None = None, tendon_range_m=None):
@@ -157,10 +261,11 @@ def with_tendon_rule(problem, tendon: str | None = None, tendon_range_m=None):
 
 
 # ---- the feasibility table of real geometries --------------------------------------------------
-def feasibility_table(problem, X, size_index, groups) -> tuple[np.ndarray, np.ndarray, int]:
+def feasibility_table(problem, X, size_index, groups, draws: GroupDraws | None = None) -> tuple[np.ndarray, np.ndarray, int]:
     """(T, evaluated, n_calls): the raw table T [G, n, n] of geometries X [G, n_var] (size_index
     [G, n_size] or None) over grid groups — the problem on each interval's wearers, one
-    ``Problem.evaluate`` call per interval. Intervals with a sub-interval whose sizing LP or
+    ``Problem.evaluate`` call per interval (``draws``: a GroupDraws of these groups, their fit
+    draws' path lengths computed once per group). Intervals with a sub-interval whose sizing LP or
     moment arms fail (monotone constraints) are not evaluated (``evaluated`` False, T False)."""
     X = np.atleast_2d(np.asarray(X, dtype=np.float64))
     G, n = X.shape[0], len(groups)
@@ -175,7 +280,7 @@ def feasibility_table(problem, X, size_index, groups) -> tuple[np.ndarray, np.nd
             alive = np.ones(G, dtype=bool) if L == 0 else S[:, i, j - 1] & S[:, i + 1, j]
             if not alive.any():
                 continue
-            pb = problem_on(problem, groups[i:j + 1])
+            pb = problem_on(problem, groups[i:j + 1], draws)
             ev = pb.evaluate(X[alive], None if size_index is None else np.asarray(size_index)[alive])
             calls += 1
             T[alive, i, j] = ev.feasible
@@ -381,9 +486,76 @@ def _boundary(problem_u, x, si, names) -> tuple:
     return tuple(fails), "; ".join(details)
 
 
+@dataclass(frozen=True)
+class ChartRows:
+    """Rows of the raw feasibility table of some candidate geometries (:func:`chart_rows`): what
+    :func:`size_chart` computes first, for a chart of these and more candidates later (``known``).
+    Each row depends on its own geometry only (the problem on each interval, one design at a time).
+
+    ``keys`` [k] name each row's geometry (the bytes of its design vector and size choices),
+    ``raw`` and ``evaluated`` [k, n, n] as :class:`SizeChart`'s, ``calls`` the problem evaluations
+    they took, ``setting`` what they were computed for (the problem and the chart's arguments).
+    """
+
+    keys: tuple
+    raw: np.ndarray
+    evaluated: np.ndarray
+    calls: int
+    setting: tuple
+
+
+def _row_keys(X, SI) -> list:
+    return [X[g].tobytes() + (b"" if SI is None else np.asarray(SI[g], np.int64).tobytes()) for g in range(len(X))]
+
+
+def _chart_setup(problem_or_study, candidates_X, heights, size_index, mode, mass, tendon, tendon_range_m, study_dir):
+    """(problem, X [G, n_var], SI or None, complete grid [n] m, its groups, skipped heights [m])."""
+    from .optimize.problem import Problem
+
+    if isinstance(problem_or_study, Problem):
+        problem = problem_or_study
+    else:
+        from .optimize.setup import build_problem
+
+        problem = build_problem(problem_or_study, study_dir)
+    problem = with_tendon_rule(problem, tendon, tendon_range_m)
+    X = np.atleast_2d(np.asarray(candidates_X, dtype=np.float64))
+    if X.shape[1] != problem.space.n_variables:
+        raise ValueError(f"candidates_X has {X.shape[1]} columns, the design space {problem.space.n_variables}")
+    SI = None if size_index is None or not problem.space.size_choices else np.atleast_2d(np.asarray(size_index, int))
+    grid = parse_grid(heights, problem)
+    groups = height_groups({g: gd.gaitset for g, gd in problem.gaits.items()}, grid, mode, mass)
+    keep = [k for k, grp in enumerate(groups) if group_complete(grp)]
+    skipped = [float(grid[k]) for k in range(len(grid)) if k not in keep]
+    return problem, X, SI, grid[keep], [groups[k] for k in keep], skipped
+
+
+def _setting(problem_or_study, heights, mode, mass, tendon, tendon_range_m) -> tuple:
+    h = heights if heights is None or isinstance(heights, str) else tuple(np.asarray(heights, float).ravel().tolist())
+    rng = None if tendon_range_m is None else tuple(float(v) for v in tendon_range_m)
+    return (problem_or_study, h, mode, mass, tendon, rng)          # the problem itself: compared by identity
+
+
+def chart_rows(problem_or_study, candidates_X, heights=None, *, size_index=None, mode: str = "rescale",
+               mass: str = "keep", tendon: str | None = None, tendon_range_m=None, study_dir=".") -> ChartRows:
+    """The raw feasibility table rows of candidate geometries [G, n_var] m on the chart's grid (the
+    arguments as :func:`size_chart`'s), to be passed to :func:`size_chart` of the same problem and
+    arguments as ``known`` — e.g. computed while another candidate is still being polished."""
+    problem, X, SI, grid, groups, _ = _chart_setup(problem_or_study, candidates_X, heights, size_index, mode, mass,
+                                                   tendon, tendon_range_m, study_dir)
+    setting = _setting(problem_or_study, heights, mode, mass, tendon, tendon_range_m)
+    if not len(grid) or not len(X):
+        z = np.zeros((len(X), len(grid), len(grid)), bool)
+        return ChartRows(tuple(_row_keys(X, SI)), z, z.copy(), 0, setting)
+    with shared_peaks():
+        draws = GroupDraws(problem, groups) if problem.fit_draws is not None else None
+        T, evaluated, calls = feasibility_table(problem, X, SI, groups, draws)
+    return ChartRows(tuple(_row_keys(X, SI)), T, evaluated, calls, setting)
+
+
 def size_chart(problem_or_study, candidates_X, heights=None, *, size_index=None, names=None, mode: str = "rescale",
                mass: str = "keep", tendon: str | None = None, tendon_range_m=None, study_dir=".",
-               make_designs: bool = True, prefer: str = "volume") -> SizeChart:
+               make_designs: bool = True, prefer: str = "volume", known: ChartRows | None = None) -> SizeChart:
     """The fewest sizes that keep every grid height feasible, from candidate geometries.
 
     Parameters
@@ -398,6 +570,8 @@ def size_chart(problem_or_study, candidates_X, heights=None, *, size_index=None,
     tendon, tendon_range_m : override ``design_space.tendon`` / ``tendon_length_m``
     prefer : among candidates that reach equally far, "volume" takes the smallest muscle volume,
         "order" the first in ``candidates_X`` (candidates ordered by preference, e.g. the knee point first)
+    known : ChartRows of some of the candidates (:func:`chart_rows` with the same problem and
+        arguments): their rows are taken from there, the others computed
 
     Returns
     -------
@@ -405,48 +579,56 @@ def size_chart(problem_or_study, candidates_X, heights=None, *, size_index=None,
     """
     import time
 
-    from .optimize.problem import Problem
-
     t0 = time.perf_counter()
-    if isinstance(problem_or_study, Problem):
-        problem = problem_or_study
-    else:
-        from .optimize.setup import build_problem
-
-        problem = build_problem(problem_or_study, study_dir)
-    problem = with_tendon_rule(problem, tendon, tendon_range_m)
-    X = np.atleast_2d(np.asarray(candidates_X, dtype=np.float64))
-    if X.shape[1] != problem.space.n_variables:
-        raise ValueError(f"candidates_X has {X.shape[1]} columns, the design space {problem.space.n_variables}")
-    SI = None if size_index is None or not problem.space.size_choices else np.atleast_2d(np.asarray(size_index, int))
+    problem, X, SI, grid, groups, skipped = _chart_setup(problem_or_study, candidates_X, heights, size_index, mode,
+                                                         mass, tendon, tendon_range_m, study_dir)
+    if known is not None and known.setting != _setting(problem_or_study, heights, mode, mass, tendon, tendon_range_m):
+        raise ValueError("known: table rows of another problem or chart setting")
     names = [f"candidate {g}" for g in range(len(X))] if names is None else [str(n) for n in names]
-    grid = parse_grid(heights, problem)
-    groups = height_groups({g: gd.gaitset for g, gd in problem.gaits.items()}, grid, mode, mass)
-    keep = [k for k, grp in enumerate(groups) if group_complete(grp)]
-    skipped = [float(grid[k]) for k in range(len(grid)) if k not in keep]
-    grid, groups = grid[keep], [groups[k] for k in keep]
     ds = problem.study.design_space
     if not len(grid) or not len(X):
         z = np.zeros((len(X), len(grid), len(grid)), bool)
         return SizeChart(grid, [], [float(h) for h in grid], names, z, z.copy(), z.copy(), ds.tendon,
                          tuple(ds.tendon_length_m), mode, mass, skipped, 0, time.perf_counter() - t0)
     with shared_peaks():            # the intervals share wearers: each wearer's peaks once per candidate
-        return _size_chart(problem, X, SI, names, grid, groups, skipped, mode, mass, prefer, make_designs, t0)
+        return _size_chart(problem, X, SI, names, grid, groups, skipped, mode, mass, prefer, make_designs, t0, known)
 
 
-def _size_chart(problem, X, SI, names, grid, groups, skipped, mode, mass, prefer, make_designs, t0) -> SizeChart:
+def _table(problem, X, SI, groups, draws, known: ChartRows | None) -> tuple:
+    """:func:`feasibility_table` of X, the rows ``known`` has taken from there."""
+    if known is None:
+        return feasibility_table(problem, X, SI, groups, draws)
+    at = {k: r for r, k in enumerate(known.keys)}
+    rows = [at.get(k) for k in _row_keys(X, SI)]
+    todo = [g for g, r in enumerate(rows) if r is None]
+    n = len(groups)
+    T, evaluated = np.zeros((len(X), n, n), bool), np.zeros((len(X), n, n), bool)
+    calls = known.calls
+    for g, r in enumerate(rows):
+        if r is not None:
+            T[g], evaluated[g] = known.raw[r], known.evaluated[r]
+    if todo:
+        T[todo], evaluated[todo], c = feasibility_table(problem, X[todo], None if SI is None else SI[todo], groups,
+                                                        draws)
+        calls += c
+    return T, evaluated, calls
+
+
+def _size_chart(problem, X, SI, names, grid, groups, skipped, mode, mass, prefer, make_designs, t0,
+                known=None) -> SizeChart:
     """:func:`size_chart` on a height grid of complete ``groups`` (at least one, and a candidate)."""
     import time
 
     cnames = list(problem.constraint_names)
     ds = problem.study.design_space
-    T, evaluated, calls = feasibility_table(problem, X, SI, groups)
+    draws = GroupDraws(problem, groups) if problem.fit_draws is not None else None
+    T, evaluated, calls = _table(problem, X, SI, groups, draws, known)
     F = servable(T)
 
     def lengths_of(c, i, j):
         """(certificate (a, b), problem on it, its evaluation) of candidate c for piece [i, j]."""
         a, b = certificate(T, c, i, j)
-        pb = problem_on(problem, groups[a:b + 1])
+        pb = problem_on(problem, groups[a:b + 1], draws)
         return (a, b), pb, pb.evaluate(X[c:c + 1], None if SI is None else SI[c:c + 1])
 
     def volume_of(cands, i, j):
@@ -469,19 +651,19 @@ def _size_chart(problem, X, SI, names, grid, groups, skipped, mode, mass, prefer
         tend = np.concatenate([t[0] for t in ev.tendon_length.values()], axis=0)       # [S, 6]
         upper = Boundary(None)
         if j + 1 < len(grid):       # F[g, i, j+1] is False (the greedy's piece is maximal): so is T
-            fails, detail = _boundary(problem_on(problem, groups[i:j + 2]), X[g], si, cnames)
+            fails, detail = _boundary(problem_on(problem, groups[i:j + 2], draws), X[g], si, cnames)
             upper = Boundary(float(grid[j + 1]), fails, detail)
         lower = Boundary(None)
         if i > 0:
             if F[g, i - 1, j]:
                 lower = Boundary(float(grid[i - 1]), (), "this geometry could serve it too (the size below does)")
             else:
-                fails, detail = _boundary(problem_on(problem, groups[i - 1:j + 1]), X[g], si, cnames)
+                fails, detail = _boundary(problem_on(problem, groups[i - 1:j + 1], draws), X[g], si, cnames)
                 lower = Boundary(float(grid[i - 1]), fails, detail)
         design = None
         rng_txt = f"{100 * grid[i]:.1f}–{100 * grid[j]:.1f} cm"
         if make_designs:
-            design = pb.design(X[g:g + 1], None if si is None else si[None, :], index=0,
+            design = pb.design(X[g:g + 1], None if si is None else si[None, :], index=0, evaluation=ev,
                                name=f"size-{number}-{100 * grid[i]:.0f}-{100 * grid[j]:.0f}cm")
             design = replace(design, description=(f"exodesign size {number} of {len(pieces)}: wearers {rng_txt} "
                                                   f"({mode}), geometry {names[g]}, tendons {ds.tendon}"

@@ -39,8 +39,18 @@ allow at every instant, so it contracts least and pulls hardest.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from types import ModuleType
 
 import numpy as np
+
+from .actuators import KERNEL_FASTMATH
+from .numba_cache import kernel_array, njit
+
+numba: ModuleType | None
+try:  # numba is a hard dependency; the fallback keeps the pure-numpy path usable while debugging
+    import numba
+except ImportError:  # pragma: no cover
+    numba = None
 
 TENDON_MODES = ("standing", "per_subject", "shared")
 #: Contraction and stretch up to this much beyond a limit (a fraction of rest length), and a tendon
@@ -390,21 +400,19 @@ def size_robust(path_length_max, path_length_min, limits: SizingLimits, draws: D
     Lmax = np.asarray(path_length_max, dtype=np.float64)
     Lmin = np.asarray(path_length_min, dtype=np.float64)
     L0 = None if path_length_standing is None else np.asarray(path_length_standing, dtype=np.float64)
-    if tendon == "standing" and draws.tendon_mode == "refit":
-        dA = draws.path_length_max - draws.path_length_standing        # [B, D, S, 6]
-        dC = draws.path_length_standing - draws.path_length_min
+    if tendon == "standing" and draws.tendon_mode == "refit":       # A' = L max − L0, C' = L0 − L min of the draws
+        spans = _Spans(draws.path_length_max, draws.path_length_standing, draws.path_length_min)
     elif tendon == "standing":
         assert L0 is not None, "tendon='standing' needs path_length_standing"
-        dA = draws.path_length_max - L0[:, None]
-        dC = L0[:, None] - draws.path_length_min
+        spans = _Spans(draws.path_length_max - L0[:, None], L0[:, None] - draws.path_length_min)
     elif tendon in ("per_subject", "shared"):
-        dA, dC = draws.path_length_max, -draws.path_length_min
+        spans = _Spans(draws.path_length_max, -draws.path_length_min)
     else:
         raise ValueError(f"tendon must be one of {TENDON_MODES}, got {tendon!r}")
     kd, sd = np.asarray(draws.max_contraction, float), np.asarray(draws.max_stretch, float)
-    kept = _keep_draws(dA, dC, kd, sd, draws.n_drop)
+    kept = _keep_draws(spans, kd, sd, draws.n_drop)
     if tendon == "standing":
-        out = _size_standing_robust(Lmax, Lmin, L0, limits, draws, dA, dC, kept)
+        out = _size_standing_robust(Lmax, Lmin, L0, limits, draws, spans, kept)
     else:
         out = _size_tendon_robust(Lmax, Lmin, limits, draws, kept, tendon)
     return RobustSizing(**out, kept=kept)
@@ -414,17 +422,44 @@ def _masked(a, kept, fill):
     return np.where(kept[..., None], a, fill)
 
 
-def _size_standing_robust(Lmax, Lmin, L0, limits, draws, dA, dC, kept) -> dict:
+@dataclass(frozen=True)
+class _Spans:
+    """A' and C' of every wearer in every draw [B, D, S, 6] m, the robust LP's scenario lines:
+    given (``a``, ``b``), or formed where they are read as A' = a − b, C' = b − c (``c`` given:
+    the draws' L max, L standing, L min of refit tendons)."""
+
+    a: np.ndarray
+    b: np.ndarray
+    c: np.ndarray | None = None
+
+    @property
+    def shape(self) -> tuple:
+        return np.shape(self.a)
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """(A', C') as arrays."""
+        return (self.a, self.b) if self.c is None else (self.a - self.b, self.b - self.c)
+
+    def design(self, i: int) -> "_Spans":
+        """Design i's (a batch of one)."""
+        sl = slice(i, i + 1)
+        return _Spans(self.a[sl], self.b[sl], None if self.c is None else self.c[sl])
+
+    def kernel_args(self) -> tuple:
+        """(a, b, c, formed) as the kernels read them (c = b when given)."""
+        f = kernel_array
+        return f(self.a), f(self.b), f(self.b if self.c is None else self.c), self.c is not None
+
+
+def _size_standing_robust(Lmax, Lmin, L0, limits, draws, spans, kept) -> dict:
     b = rest_length_bounds(Lmax, Lmin, limits, "standing", L0)
     assert b.standing is not None and b.tendon_range is not None  # set for tendon="standing"
     A, C, P, Q = (b.standing[n] for n in "ACPQ")
     kn, sn = limits.max_contraction, limits.max_stretch
     kd, sd = np.asarray(draws.max_contraction, float), np.asarray(draws.max_stretch, float)
-    Ad = _masked(dA, kept, -np.inf).max(axis=(1, 2))                    # [B, 6]
-    Cd = _masked(dC, kept, -np.inf).max(axis=(1, 2))
-    if draws.tendon_mode == "refit":                                    # each refit tendon ≥ 0
-        Qd = _masked(draws.path_length_standing, kept, np.inf).min(axis=(1, 2))
-    else:                                                               # the nominal tendons ≥ 0
+    refit = draws.tendon_mode == "refit"                                # each refit tendon ≥ 0, else the nominal ones
+    Ad, Cd, Qd = _kept_extremes(spans, draws.path_length_standing if refit else None, kept)   # [B, 6]
+    if not refit:
         Qd = np.asarray(L0).min(axis=1)
     lower = {"stroke": b.lower["stroke"],
              "fit_draws": _pair_lower((C, Cd), (kn, kd), (A, Ad), (sn, sd)),
@@ -473,7 +508,22 @@ def _size_tendon_robust(Lmax, Lmin, limits, draws, kept, tendon) -> dict:
                 violation=violation, binding=binding)
 
 
-def _keep_draws(dA, dC, kd, sd, n_drop: int, top: int = 64) -> np.ndarray:
+def _kept_extremes(spans: _Spans, L0d, kept):
+    """Over the kept draws of every wearer: max A', max C' and (with ``L0d``) min L0d [B, 6] m
+    (−inf, −inf, +inf where a muscle keeps none; the last None without ``L0d``)."""
+    if numba is None:  # pragma: no cover
+        dA, dC = spans.arrays()
+        return (_masked(dA, kept, -np.inf).max(axis=(1, 2)), _masked(dC, kept, -np.inf).max(axis=(1, 2)),
+                None if L0d is None else _masked(L0d, kept, np.inf).min(axis=(1, 2)))
+    B, M = spans.shape[0], spans.shape[3]
+    out = tuple(np.empty((B, M)) for _ in range(3))
+    a, b, c, formed = spans.kernel_args()
+    _kept_extremes_kernel(a, b, c, formed, kernel_array(b if L0d is None else L0d),
+                          kernel_array(kept, np.bool_), L0d is not None, *out)
+    return out[0], out[1], None if L0d is None else out[2]
+
+
+def _keep_draws(spans: _Spans, kd, sd, n_drop: int, top: int = 64) -> np.ndarray:
     """Which draws the robust LP holds [B, D, S] bool: all, but up to ``n_drop`` per wearer left
     out by a greedy rule (the scenario approach).
 
@@ -485,7 +535,29 @@ def _keep_draws(dA, dC, kd, sd, n_drop: int, top: int = 64) -> np.ndarray:
     the draws, so the LP's feasibility implies ``robust.fit`` whatever the rule leaves out. Where
     wearers tie exactly on a maximum, removing one lowers nothing and none is removed (sized as
     for ``share: 1`` there: safe, not the least rest length).
+
+    The rule runs per design in numba (:func:`_keep_kernel`); a design where two of the draws the
+    rule looks at hold exactly equal values, whose order the numpy selection leaves to its own
+    algorithm, goes through the numpy form (:func:`_keep_draws_numpy`) instead: the same result
+    either way.
     """
+    B, D, S, M = spans.shape
+    if n_drop <= 0:
+        return np.ones((B, D, S), dtype=bool)
+    if numba is None or not 0 < n_drop < D or S * D <= top or top < 1 or 2 * M > 128:
+        return _keep_draws_numpy(*spans.arrays(), kd, sd, n_drop, top)
+    w = 1.0 / (kd + sd)                                                # [B, 6] m of l0 per m of path
+    kept = np.ones((B, D, S), dtype=bool)
+    tied = np.zeros(B, dtype=np.bool_)
+    _keep_kernel(*spans.kernel_args(), kernel_array(np.broadcast_to(w, (B, M))), int(n_drop), int(top), kept, tied)
+    for b in np.flatnonzero(tied).tolist():
+        kept[b] = _keep_draws_numpy(*spans.design(b).arrays(), np.broadcast_to(kd, (B, M))[b:b + 1],
+                                    np.broadcast_to(sd, (B, M))[b:b + 1], n_drop, top)[0]
+    return kept
+
+
+def _keep_draws_numpy(dA, dC, kd, sd, n_drop: int, top: int = 64) -> np.ndarray:
+    """:func:`_keep_draws` in numpy, every design at once (the reference of the numba form)."""
     B, D, S, M = dA.shape
     kept = np.ones((B, D, S), dtype=bool)
     if n_drop <= 0:
@@ -530,3 +602,168 @@ def _keep_draws(dA, dC, kd, sd, n_drop: int, top: int = 64) -> np.ndarray:
         budget[b, p // D] -= 1
         kept[b, p % D, p // D] = False
     return kept
+
+
+if numba is not None:
+    @njit(fastmath=set(KERNEL_FASTMATH), nogil=True, inline="always")
+    def _pairwise_sum(a, n):  # pragma: no cover - compiled
+        """a[0] + … + a[n−1] (n ≤ 128) added as numpy's ``add.reduce`` adds a contiguous row: eight
+        running sums, joined pairwise, then the rest one by one."""
+        if n < 8:
+            res = 0.0
+            for i in range(n):
+                res += a[i]
+            return res
+        r0, r1, r2, r3, r4, r5, r6, r7 = a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7]
+        i = 8
+        while i < n - (n % 8):
+            r0 += a[i]
+            r1 += a[i + 1]
+            r2 += a[i + 2]
+            r3 += a[i + 3]
+            r4 += a[i + 4]
+            r5 += a[i + 5]
+            r6 += a[i + 6]
+            r7 += a[i + 7]
+            i += 8
+        res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+        while i < n:
+            res += a[i]
+            i += 1
+        return res
+
+    @njit(fastmath=set(KERNEL_FASTMATH), nogil=True, inline="always")
+    def _span(sa, sb, sc, formed, b, d, s, m, upper):  # pragma: no cover - compiled
+        """A' (``upper``) or C' of one draw, wearer and muscle (:class:`_Spans`)."""
+        if formed:
+            return sa[b, d, s, m] - sb[b, d, s, m] if upper else sb[b, d, s, m] - sc[b, d, s, m]
+        return sa[b, d, s, m] if upper else sb[b, d, s, m]
+
+    @njit(parallel=True, fastmath=set(KERNEL_FASTMATH), nogil=True)
+    def _keep_kernel(sa, sb, sc, formed, w, n_drop, top, kept, tied):  # pragma: no cover - compiled
+        """:func:`_keep_design` of every design (prange)."""
+        for b in numba.prange(sa.shape[0]):
+            _keep_design(sa, sb, sc, formed, w, n_drop, top, kept, tied, b)
+
+    @njit(fastmath=set(KERNEL_FASTMATH), nogil=True)
+    def _keep_design(sa, sb, sc, formed, w, n_drop, top, kept, tied, b):  # pragma: no cover - compiled
+        """:func:`_keep_draws_numpy` of design b, the same values compared and added in the same
+        order. Of each term k (A' of the six muscles, then C'), only the draws above its floor (the
+        largest over the wearers of their (n_drop + 1)-th largest value) can be left out, at most
+        n_drop per wearer: these, sorted, are the term's list. ``tied[b]`` is set, and kept[b] left
+        alone, where two values of a list (its first ``top`` + 1) are equal."""
+        B, D, S, M = sa.shape
+        K = 2 * M
+        cap = n_drop * S                                   # draws above the floor, per term, at most
+        # each wearer's n_drop + 1 largest values of each term, descending, and their draws
+        best = np.full((S, K, n_drop + 1), -np.inf)
+        at = np.zeros((S, K, n_drop + 1), dtype=np.int64)
+        for s in range(S):
+            for d in range(D):
+                for m in range(M):
+                    for k in (m, M + m):
+                        v = _span(sa, sb, sc, formed, b, d, s, m, k == m) * w[b, m]
+                        if v > best[s, k, n_drop]:
+                            i = n_drop
+                            while i > 0 and best[s, k, i - 1] < v:
+                                best[s, k, i] = best[s, k, i - 1]
+                                at[s, k, i] = at[s, k, i - 1]
+                                i -= 1
+                            best[s, k, i] = v
+                            at[s, k, i] = d
+        floor = np.full(K, -np.inf)
+        for s in range(S):
+            for k in range(K):
+                floor[k] = max(floor[k], best[s, k, n_drop])
+        # each term's draws above its floor (each among its wearer's n_drop largest), largest
+        # first (position n = s·D + d)
+        vals = np.empty((K, cap))
+        idx = np.empty((K, cap), dtype=np.int64)
+        count = np.zeros(K, dtype=np.int64)
+        for k in range(K):
+            for s in range(S):
+                for i in range(n_drop):
+                    v = best[s, k, i]
+                    if v > floor[k]:
+                        c = count[k]
+                        while c > 0 and vals[k, c - 1] < v:
+                            vals[k, c] = vals[k, c - 1]
+                            idx[k, c] = idx[k, c - 1]
+                            c -= 1
+                        vals[k, c] = v
+                        idx[k, c] = s * D + at[s, k, i]
+                        count[k] += 1
+        tie = False
+        for k in range(K):
+            for c in range(1, min(count[k], top + 1)):
+                if vals[k, c] == vals[k, c - 1]:
+                    tie = True
+        if tie:
+            tied[b] = True
+            return
+        length = np.empty(K, dtype=np.int64)          # the list: the first ``top`` of them
+        beyond = np.empty(K)                          # what lies past the list (floored)
+        for k in range(K):
+            length[k] = min(count[k], top)
+            beyond[k] = vals[k, top - 1] if count[k] >= top else floor[k]
+        alive = np.ones((K, cap), dtype=np.bool_)
+        budget = np.full(S, n_drop)
+        pos = np.empty(K, dtype=np.int64)
+        has1 = np.empty(K, dtype=np.bool_)
+        gain_k = np.empty(K)
+        gain = np.empty(K)
+        terms = np.empty(K)
+        for _ in range(n_drop * S):
+            for k in range(K):
+                first = -1
+                second = -1
+                for c in range(length[k]):
+                    if alive[k, c]:
+                        if first < 0:
+                            first = c
+                        else:
+                            second = c
+                            break
+                has1[k] = first >= 0
+                top1 = vals[k, first] if first >= 0 else beyond[k]
+                top2 = vals[k, second] if second >= 0 else beyond[k]
+                pos[k] = idx[k, first] if first >= 0 else -1
+                gain_k[k] = top1 - max(top2, floor[k]) if first >= 0 else 0.0
+            for k in range(K):
+                for q in range(K):
+                    terms[q] = (1.0 if pos[k] == pos[q] else 0.0) * gain_k[q]
+                g = _pairwise_sum(terms, K)
+                gain[k] = g if has1[k] and budget[max(pos[k], 0) // D] > 0 else 0.0
+            j = 0
+            for k in range(1, K):
+                if gain[k] > gain[j]:
+                    j = k
+            if not gain[j] > 0.0:
+                break
+            p = pos[j]
+            for k in range(K):
+                for c in range(length[k]):
+                    if idx[k, c] == p:
+                        alive[k, c] = False
+            budget[p // D] -= 1
+            kept[b, p % D, p // D] = False
+
+    @njit(fastmath=set(KERNEL_FASTMATH), nogil=True)
+    def _kept_extremes_kernel(sa, sb, sc, formed, L0d, kept, with_l0, a_max, c_max,
+                              l0_min):  # pragma: no cover - compiled
+        """max A', max C', min L0d over the kept (draw, wearer) pairs of each design and muscle (one
+        thread: a pass at memory speed, not worth a parallel region)."""
+        B, D, S, M = sa.shape
+        for b in range(B):
+            for m in range(M):
+                a_max[b, m] = -np.inf
+                c_max[b, m] = -np.inf
+                l0_min[b, m] = np.inf
+            for d in range(D):
+                for s in range(S):
+                    if kept[b, d, s]:
+                        for m in range(M):
+                            a_max[b, m] = max(a_max[b, m], _span(sa, sb, sc, formed, b, d, s, m, True))
+                            c_max[b, m] = max(c_max[b, m], _span(sa, sb, sc, formed, b, d, s, m, False))
+                            if with_l0:
+                                l0_min[b, m] = min(l0_min[b, m], L0d[b, d, s, m])

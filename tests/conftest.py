@@ -57,20 +57,42 @@ def population():
     return load_population("default")
 
 
-#: Fixtures that build a run (tens of seconds to minutes) shared by several tests: under
+#: Fixtures that build a run (seconds to minutes) shared by several tests, first match first: under
 #: ``pytest -n`` (``--dist loadgroup``, see pyproject.toml) the tests sharing one are sent to one
-#: worker, so it is built once.
-SHARED_RUNS = ("default_study_run", "robust_run", "sweep", "run", "figure_run", "default_run", "browser")
+#: worker, so it is built once. A fixture imported into another folder's conftest (tests/report_html
+#: takes tests/optimize_report's ``run`` and tests/sweep's ``sweep``) is the same fixture: the group
+#: is named by the fixture's function, not by where it is visible.
+SHARED_RUNS = ("default_study_run", "robust_run", "sweep", "ten_trial_run", "run", "figure_run", "default_run",
+               "tiny_run", "started", "browser")
+
+
+def _group(item) -> str | None:
+    """The xdist group of ``item``: the first shared run it uses, named by its fixture function."""
+    for name in SHARED_RUNS:
+        if name in getattr(item, "fixturenames", ()):
+            defs = item._fixtureinfo.name2fixturedefs.get(name)
+            func = getattr(defs[-1], "func", None) if defs else None
+            return f"{name}@{func.__module__}.{func.__qualname__}" if func is not None else name
+    return None
 
 
 def pytest_collection_modifyitems(config, items):
-    """Tests that share a run go to one worker; the long ones (``slow``) are started first, so that
-    no long test is left to run alone at the end."""
+    """Tests that share a run go to one worker; the modules with long tests (``slow``) are started
+    first, so that no long test is left to run alone at the end, and inside a module its long tests
+    first. A module's tests stay together, so a module-scoped fixture is built once."""
+    slow_modules = set()
     for item in items:
-        for name in SHARED_RUNS:
-            if name in getattr(item, "fixturenames", ()):
-                defs = item._fixtureinfo.name2fixturedefs.get(name)
-                where = defs[-1].baseid if defs else ""
-                item.add_marker(pytest.mark.xdist_group(f"{name}@{where}"))
-                break
-    items.sort(key=lambda item: item.get_closest_marker("slow") is None)
+        group = _group(item)
+        if group is not None:
+            item.add_marker(pytest.mark.xdist_group(group))
+        if item.get_closest_marker("slow") is not None:
+            slow_modules.add(item.module.__name__ if item.module is not None else "")
+    order = {}
+    for item in items:
+        order.setdefault(item.module.__name__ if item.module is not None else "", len(order))
+
+    def key(item):
+        module = item.module.__name__ if item.module is not None else ""
+        return module not in slow_modules, order[module], item.get_closest_marker("slow") is None
+
+    items.sort(key=key)

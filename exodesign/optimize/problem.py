@@ -368,7 +368,7 @@ class Problem:
         drawn = None
         sz: Sizing
         if self.fit_draws is not None:
-            drawn = draw_path_lengths(batch, self.fit_draws, self.points, [self.gaits[g].prepared for g in order])
+            drawn = self.drawn_path_lengths(batch, [self.gaits[g].prepared for g in order])
             rob = self.study.robustness
             assert rob is not None  # the fit draws come from the robustness block
             sz = size_robust(Lmax, Lmin, limits, DrawLengths(
@@ -444,19 +444,32 @@ class Problem:
                           fit_worst_contraction=None if fit is None else fit.worst_contraction,
                           fit_worst_stretch=None if fit is None else fit.worst_stretch, pneumatic=pn)
 
-    def design(self, X, size_index=None, index: int = 0, name: str = "design"):
-        """The Design of row ``index`` of a generation, with its sized rest and tendon lengths."""
+    def design(self, X, size_index=None, index: int = 0, name: str = "design", evaluation: Evaluation | None = None):
+        """The Design of row ``index`` of a generation, with its sized rest and tendon lengths
+        (``evaluation``: this problem's Evaluation of all of X's rows when the caller has it; else
+        row ``index`` is evaluated)."""
         X = np.atleast_2d(X)
-        si = None if size_index is None else np.atleast_2d(size_index)[index:index + 1]
-        ev = self.evaluate(X[index:index + 1], si)
+        if evaluation is None:
+            si = None if size_index is None else np.atleast_2d(size_index)[index:index + 1]
+            ev, r = self.evaluate(X[index:index + 1], si), 0
+        else:
+            ev, r = evaluation, index
         from dataclasses import replace as _replace
         # an infeasible sizing's lower bound can exceed every rest length the study allows: a least-
         # infeasible design file gets the longest allowed instead (its sizing.* constraint says by how much)
-        rest = np.minimum(ev.rest_length[0], self.study.design_space.rest_length_m[1])
-        d = self.space.to_design(X[index], sizes=ev.sizes[0], rest_length=rest,
-                                 tendon_length=None if ev.shared_tendon is None else ev.shared_tendon[0], name=name)
+        rest = np.minimum(ev.rest_length[r], self.study.design_space.rest_length_m[1])
+        d = self.space.to_design(X[index], sizes=ev.sizes[r], rest_length=rest,
+                                 tendon_length=None if ev.shared_tendon is None else ev.shared_tendon[r], name=name)
         if ev.standing_length_change is not None:
             d = _replace(d, tendon="standing", muscles=tuple(
                 _replace(m, standing_length_change=float(np.clip(e, -0.49, 0.49)))      # (clipped when infeasible)
-                for m, e in zip(d.muscles, ev.standing_length_change[0])))
+                for m, e in zip(d.muscles, ev.standing_length_change[r])))
         return d
+
+    def drawn_path_lengths(self, batch, prepared: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:func:`exodesign.robustness.draw_path_lengths` of ``batch`` on the wearers ``prepared``
+        (one PreparedGait per gait, in the problem's order): (longest, shortest, standing) [B, D, S, 6]
+        m. A method of its own so that a problem on a union of wearer groups can assemble them from
+        each group's (:func:`exodesign.sizes.problem_on`)."""
+        assert self.fit_draws is not None  # called only for a problem with fit draws
+        return draw_path_lengths(batch, self.fit_draws, self.points, prepared)

@@ -12,6 +12,9 @@ Shapes: B designs, S wearers, 6 muscles.
 """
 from __future__ import annotations
 
+import sys
+import threading
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -65,7 +68,8 @@ def design_fit_shares(problem, design, gaitsets: dict | None = None):
     if problem.fit_draws is None:
         return None
     gaitsets = {g: gd.gaitset for g, gd in problem.gaits.items()} if gaitsets is None else gaitsets
-    prepared = [prepare_gait(gs) for gs in gaitsets.values() if gs is not None and gs.n_subjects]
+    own = {id(gd.gaitset): gd.prepared for gd in problem.gaits.values()}        # the problem's wearers: prepared
+    prepared = [own.get(id(gs)) or prepare_gait(gs) for gs in gaitsets.values() if gs is not None and gs.n_subjects]
     batch = as_batch([design])
     kmax, smax = design_limits(problem, [design])
     mode = problem.fit_tendon_mode if design.tendon == "standing" else "keep"
@@ -369,12 +373,14 @@ def run_convergence(study, problem, table, both) -> dict | None:
 
 
 def _read_back(design, source: str):
-    """``design`` as its YAML file gives it back (the file's floats, its schema's checks)."""
+    """``design`` as its YAML file gives it back (the file's floats, its schema's checks; parsed with
+    libyaml's safe loader when PyYAML has it: the same data, faster)."""
     import yaml
 
     from ..geometry import Design
 
-    return Design.from_dict(yaml.safe_load(design.to_yaml()), source=source)
+    loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+    return Design.from_dict(yaml.load(design.to_yaml(), Loader=loader), source=source)  # noqa: S506 — a safe loader
 
 
 def design_file_name(set_name: str, trial: int) -> str:
@@ -433,6 +439,58 @@ def figure_gaitsets(problem) -> dict:
     return out
 
 
+class InThread:
+    """``fn(*args)`` run in a thread of its own from now on (a daemon: an interrupted run does not
+    wait for it); :meth:`result` waits for it and returns its value, or raises what it raised."""
+
+    def __init__(self, fn, *args):
+        self._out: dict = {}
+
+        def run():
+            try:
+                self._out["value"] = fn(*args)
+            except BaseException as e:  # noqa: BLE001 — handed to the caller by result()
+                self._out["error"] = e
+
+        self._thread = threading.Thread(target=run, name=f"exodesign-{getattr(fn, '__name__', 'work')}", daemon=True)
+        self._thread.start()
+
+    def result(self):
+        self._thread.join()
+        if "error" in self._out:
+            raise self._out["error"]
+        return self._out["value"]
+
+
+@contextmanager
+def _short_switch_interval(seconds: float = 5e-4):
+    """Python's thread switch interval shortened inside the block: a thread coming back from a
+    compiled kernel (which runs without the interpreter lock) gets the interpreter within
+    ``seconds`` instead of 5 ms while the other thread runs Python."""
+    before = sys.getswitchinterval()
+    sys.setswitchinterval(seconds)
+    try:
+        yield
+    finally:
+        sys.setswitchinterval(before)
+
+
+def _one_thread_if(condition: bool):
+    """numba's kernels on one thread inside the block if ``condition`` (:func:`polish.one_thread`)."""
+    from contextlib import nullcontext
+
+    from .polish import one_thread
+
+    return one_thread() if condition else nullcontext()
+
+
+def _polish_all(problem, starts: list, max_evaluations: int) -> list:
+    """[(trial, :class:`~exodesign.optimize.polish.Polished`)] of each (trial, x [n_var] m, size index)."""
+    from .polish import polish
+
+    return [(n, polish(problem, x, si, max_evaluations=max_evaluations)) for n, x, si in starts]
+
+
 def analyse_run(study, problem, optuna_study, figures: bool = True) -> RunAnalysis:
     """The analysis behind a run folder: Pareto sets, the exported designs and their reproduction
     check, polishing, the size chart, the one recommended design and its verdict (fit, margins,
@@ -443,7 +501,7 @@ def analyse_run(study, problem, optuna_study, figures: bool = True) -> RunAnalys
 
     import pandas as pd
 
-    from ..evaluation import reevaluate_extremes
+    from ..evaluation import reevaluate_extremes_of
     from ..geometry import MUSCLE_NAMES
     from . import pareto as P
 
@@ -471,6 +529,15 @@ def analyse_run(study, problem, optuna_study, figures: bool = True) -> RunAnalys
         par = problem.size_parameters(ev.sizes)     # McKibben limits [E, 6]: margin = limit − the worst wearer's value
         limits = (par["max_contraction"], par["max_stretch"])
 
+    # polishing with scipy (optional): in a thread of its own from here on, while this one writes the
+    # design files, checks them and computes the size chart's table of the unpolished candidates
+    both = sets["both"]
+    polishing = None
+    if study.optimizer.polish != "none" and both.knee is not None:
+        todo = [both.knee_trial] if study.optimizer.polish == "recommended" else [int(n) for n in both.trials["number"]]
+        polishing = InThread(_polish_all, problem, [(n, X[row_of[n]], None if SI is None else SI[row_of[n]]) for n in todo],
+                             study.optimizer.polish_evaluations)
+
     # the exported designs, each as its file gives it back, and their reproduction check
     designs: dict = {}
     first_design: dict = {}
@@ -481,7 +548,7 @@ def analyse_run(study, problem, optuna_study, figures: bool = True) -> RunAnalys
             i = row_of[n]
             assert ev is not None  # every member is exported, and the exported trials are evaluated
             stem = f"{set_name}_{n}"
-            d = problem.design(X, SI, index=i, name=f"{study.name}-{stem}")
+            d = problem.design(X, SI, index=i, name=f"{study.name}-{stem}", evaluation=ev)
             objs = ", ".join(f"{o} {P.objective_with_unit(o, P.STORED_SIGN[o] * ev.F[i, j])}"
                              for j, o in enumerate(problem.objective_names))
             label = ("Pareto set " + set_name) if set_name != "least_infeasible" else "least infeasible (NOT feasible)"
@@ -490,10 +557,11 @@ def analyse_run(study, problem, optuna_study, figures: bool = True) -> RunAnalys
             first_design.setdefault(n, (design_file_name(set_name, n), designs[(set_name, n)]))
     gaitsets = {g: gd.gaitset for g, gd in problem.gaits.items()}
     check_rows = []
-    for n, (fname, loaded) in first_design.items():
+    extremes = reevaluate_extremes_of([loaded for _, loaded in first_design.values()], gaitsets)
+    for b, (n, (fname, loaded)) in enumerate(first_design.items()):
         i = row_of[n]
         assert ev is not None  # every member is exported, and the exported trials are evaluated
-        kmax, smax = reevaluate_extremes(loaded, gaitsets)
+        kmax, smax = extremes[0][b], extremes[1][b]
         dk = np.abs(kmax - ev.max_contraction[i])
         ds = np.abs(smax - ev.max_stretch[i])
         row = {"number": n, "design_file": fname, "max_abs_diff": float(max(dk.max(), ds.max())),
@@ -515,37 +583,45 @@ def analyse_run(study, problem, optuna_study, figures: bool = True) -> RunAnalys
         warn.append(msg)
         _warnings.warn(msg, RuntimeWarning, stacklevel=2)
 
-    # polishing with scipy (optional)
-    both = sets["both"]
-    polished: list = []
-    polished_designs: dict = {}
-    polished_x: dict = {}
-    if study.optimizer.polish != "none" and both.knee is not None:
-        from .polish import polish as _polish
-
-        todo = [both.knee_trial] if study.optimizer.polish == "recommended" else [int(n) for n in both.trials["number"]]
-        for n in todo:
-            i = row_of[n]
-            p = _polish(problem, X[i], None if SI is None else SI[i], max_evaluations=study.optimizer.polish_evaluations)
-            stem = f"polished_{n}"
-            d = problem.design(p.x[None, :], None if SI is None else SI[i:i + 1], index=0, name=f"{study.name}-{stem}")
-            d = replace(d, description=f"exodesign optimize, study {study.name}: trial {n} polished with scipy COBYLA")
-            polished_designs[n] = d
-            feasible = bool(p.feasible)          # polish keeps only points that meet every constraint
-            polished_x[n] = (p.x, feasible and p.dominates)
-            polished.append({"trial": n, "design_file": f"designs/{stem}.yaml", "evaluations": p.evaluations,
-                             "dominates_start": p.dominates, "feasible": feasible,
-                             **{f"{o}.start": float(P.STORED_SIGN[o] * p.F0[j]) for j, o in enumerate(problem.objective_names)},
-                             **{f"{o}.polished": float(P.STORED_SIGN[o] * p.F[j]) for j, o in enumerate(problem.objective_names)}})
-
-    # the size chart and the one recommended design
-    candidates, cand_X, cand_SI = [], [], []
+    # the size chart's candidates: the knee point first (polished, when that is feasible and dominates
+    # its start), then the other members by their distance from it (normalised objectives)
+    order: list = []
     if both.knee is not None:
-        # the knee point first, then the other members by their distance from it (normalised objectives)
         Fb = P.normalise_front(both.F)
         dist = np.linalg.norm(Fb - Fb[both.knee][None, :], axis=1)
         numbers = [int(n) for n in both.trials["number"]]
         order = [numbers[k] for k in np.argsort(dist, kind="stable")][:MAX_CHART_CANDIDATES]
+    known = None
+    if polishing is not None and order:
+        from ..sizes import chart_rows
+        from .polish import one_thread
+
+        rows = [row_of[n] for n in order]
+        with one_thread(), _short_switch_interval():     # two threads on the cores: numba's kernels on one each
+            known = chart_rows(problem, X[rows], size_index=None if SI is None else SI[rows])
+
+    polished: list = []
+    polished_designs: dict = {}
+    polished_x: dict = {}
+    polished_ev: dict = {}                    # trial → the problem's Evaluation of its polished x (or None)
+    for n, p in (polishing.result() if polishing is not None else []):
+        i = row_of[n]
+        stem = f"polished_{n}"
+        polished_ev[n] = p.evaluation
+        d = problem.design(p.x[None, :], None if SI is None else SI[i:i + 1], index=0, name=f"{study.name}-{stem}",
+                           evaluation=p.evaluation)
+        d = replace(d, description=f"exodesign optimize, study {study.name}: trial {n} polished with scipy COBYLA")
+        polished_designs[n] = d
+        feasible = bool(p.feasible)          # polish keeps only points that meet every constraint
+        polished_x[n] = (p.x, feasible and p.dominates)
+        polished.append({"trial": n, "design_file": f"designs/{stem}.yaml", "evaluations": p.evaluations,
+                         "dominates_start": p.dominates, "feasible": feasible,
+                         **{f"{o}.start": float(P.STORED_SIGN[o] * p.F0[j]) for j, o in enumerate(problem.objective_names)},
+                         **{f"{o}.polished": float(P.STORED_SIGN[o] * p.F[j]) for j, o in enumerate(problem.objective_names)}})
+
+    # the size chart and the one recommended design
+    candidates, cand_X, cand_SI = [], [], []
+    if both.knee is not None:
         kx = polished_x.get(both.knee_trial)
         if kx is not None and kx[1]:
             i = row_of[both.knee_trial]
@@ -564,9 +640,18 @@ def analyse_run(study, problem, optuna_study, figures: bool = True) -> RunAnalys
         CX = np.array(cand_X)
         CSI = None if SI is None else np.array(cand_SI)
         # the first candidate as sized on the searched wearers: the answer when no size serves the reference height
-        candidates[0]["design"] = problem.design(CX[:1], None if CSI is None else CSI[:1], index=0,
-                                                 name=f"{study.name}-recommended")
-        chart = size_chart(problem, CX, size_index=CSI, names=[c["name"] for c in candidates], prefer="order")
+        # (with the evaluation of its geometry already made: the polish's, or the exported trials')
+        first = candidates[0]
+        rec_name = f"{study.name}-recommended"
+        if not first["polished"]:
+            first["design"] = problem.design(X, SI, index=row_of[first["trial"]], name=rec_name, evaluation=ev)
+        else:
+            first["design"] = problem.design(CX[:1], None if CSI is None else CSI[:1], index=0, name=rec_name,
+                                             evaluation=polished_ev.get(first["trial"]))
+        # with the unpolished candidates' rows known, what is left is one design at a time: one thread
+        with _one_thread_if(known is not None):
+            chart = size_chart(problem, CX, size_index=CSI, names=[c["name"] for c in candidates], prefer="order",
+                               known=known)
     rec, answer = None, None
     if candidates:
         knee_reason = both.knee_reason + (" (polished with COBYLA: feasible and dominating its start)"

@@ -24,7 +24,30 @@ def rounded(x, nd: int):
     a = np.round(np.asarray(x, dtype=np.float64), nd)
     if a.ndim == 0:
         return float(a) if np.isfinite(a) else None
-    return [rounded(v, nd) for v in a] if a.ndim > 1 else [float(v) if np.isfinite(v) else None for v in a]
+    finite = np.isfinite(a)
+    if finite.all():
+        return a.tolist()
+    out = a.astype(object)
+    out[~finite] = None
+    return out.tolist()
+
+
+def rounded_parts(parts, nd: int) -> list:
+    """Each array of ``parts`` (a list of lists of arrays [n_i, …], the same trailing shape) as
+    :func:`rounded` gives it, rounded in one pass."""
+    flat = [np.asarray(a, dtype=np.float64) for row in parts for a in row]
+    if not flat:
+        return [[] for _ in parts]
+    whole = rounded(np.concatenate(flat), nd)
+    out, at, k = [], 0, 0
+    for row in parts:
+        cells = []
+        for _ in row:
+            n = len(flat[k])
+            cells.append(whole[at:at + n])
+            at, k = at + n, k + 1
+        out.append(cells)
+    return out
 
 
 def script_json(obj) -> str:

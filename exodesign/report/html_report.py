@@ -28,7 +28,7 @@ from ..files import write_text
 from ..geometry import MUSCLE_NAMES
 from ..optimize import pareto as P
 from .figures import MUSCLE_COLORS
-from .html_page import html_page, rounded as _r
+from .html_page import html_page, rounded as _r, rounded_parts
 from .markdown import DISPLAY, objective_text
 
 #: The page's file name in a run folder.
@@ -117,7 +117,8 @@ def _page_design(run_dir: Path, key, view, views, trial: int, label: str, kind: 
     for g, s in view["stick"].items():
         st[g] = {n: _mm(s[n]) for n in ("hip", "knee", "ankle", "heel", "toe", "pelvis")}
         for n in ("points", "muscle", "tendon"):
-            st[g][n] = [[_mm(part) for part in frame] for frame in s[n]]
+            st[g][n] = rounded_parts([[1000.0 * np.asarray(part, dtype=np.float64) for part in frame]
+                                      for frame in s[n]], 1)
         st[g]["eps"] = _r(100.0 * np.asarray(s["length_change"]), 2)
     curves = {}
     for g, c in view["curves"].items():

@@ -70,10 +70,13 @@ def objective_header(name: str) -> str:
 
 
 def save_fig(fig, folder: Path, stem: str) -> list[str]:
-    """Save ``fig`` as ``folder/stem.png`` (150 dpi) and ``.pdf``, close it; returns ``figures/…`` names."""
+    """Save ``fig`` as ``folder/stem.png`` (150 dpi) and ``.pdf`` (its rasterized artists at 150 dpi),
+    close it; returns ``figures/…`` names. The PDF keeps the layout the PNG was drawn with (the
+    layout engine runs once)."""
     import matplotlib.pyplot as plt
 
     fig.savefig(Path(folder) / f"{stem}.png", dpi=150)
-    fig.savefig(Path(folder) / f"{stem}.pdf")
+    fig.set_layout_engine("none")
+    fig.savefig(Path(folder) / f"{stem}.pdf", dpi=150)
     plt.close(fig)
     return [f"figures/{stem}.png", f"figures/{stem}.pdf"]

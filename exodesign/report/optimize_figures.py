@@ -2,6 +2,8 @@
 
 Every function returns a matplotlib Figure and writes nothing. Objectives are shown with their
 natural sign (``torque_margin`` as a margin, higher is better) in display units (volume in cm³).
+The clouds of every trial (thousands of points) are rasterized in vector output (a PDF embeds them
+as one image at the save's dpi; the front, the staircase, the labels and the axes stay vector).
 """
 from __future__ import annotations
 
@@ -27,9 +29,11 @@ def pareto_pair(table, a: str, b: str, front=None, knee_number=None, title: str 
     feas = table["feasible"].astype(bool).to_numpy() if len(table) else np.zeros(0, bool)
     xa, xb = display_values(table, a), display_values(table, b)
     if (~feas).any():
-        ax.scatter(xa[~feas], xb[~feas], s=8, color="0.6", alpha=0.25, lw=0, label=f"infeasible ({(~feas).sum()})")
+        ax.scatter(xa[~feas], xb[~feas], s=8, color="0.6", alpha=0.25, lw=0, label=f"infeasible ({(~feas).sum()})",
+                   rasterized=True)
     if feas.any():
-        ax.scatter(xa[feas], xb[feas], s=12, color="#1f77b4", alpha=0.6, lw=0, label=f"feasible ({feas.sum()})")
+        ax.scatter(xa[feas], xb[feas], s=12, color="#1f77b4", alpha=0.6, lw=0, label=f"feasible ({feas.sum()})",
+                   rasterized=True)
         sub = table[feas]
         F2 = objective_matrix(sub, (a, b))
         m = pareto_mask(F2)
@@ -58,8 +62,8 @@ def objective_history(table, a: str, front=None, knee_number=None, title: str = 
     fig, ax = plt.subplots(figsize=(6.4, 4.2), constrained_layout=True)
     feas = table["feasible"].astype(bool).to_numpy() if len(table) else np.zeros(0, bool)
     n, v = table["number"].to_numpy(), display_values(table, a)
-    ax.scatter(n[~feas], v[~feas], s=8, color="0.6", alpha=0.25, lw=0, label="infeasible")
-    ax.scatter(n[feas], v[feas], s=12, color="#1f77b4", alpha=0.6, lw=0, label="feasible")
+    ax.scatter(n[~feas], v[~feas], s=8, color="0.6", alpha=0.25, lw=0, label="infeasible", rasterized=True)
+    ax.scatter(n[feas], v[feas], s=12, color="#1f77b4", alpha=0.6, lw=0, label="feasible", rasterized=True)
     if front is not None and len(front):
         ax.scatter(front["number"], display_values(front, a), s=40, facecolor="none", edgecolor="#ff7f0e",
                    label="Pareto set")
@@ -97,8 +101,8 @@ def front_zoomed(table, objectives, front, knee_number=None, title: str = ""):
     feas = table["feasible"].astype(bool).to_numpy()
     for ax, (a, b) in zip(axes.ravel(), pairs):
         xa, xb = display_values(table, a), display_values(table, b)
-        ax.scatter(xa[~feas], xb[~feas], s=8, color="0.6", alpha=0.3, lw=0, label="infeasible")
-        ax.scatter(xa[feas], xb[feas], s=14, color="#1f77b4", alpha=0.5, lw=0, label="feasible")
+        ax.scatter(xa[~feas], xb[~feas], s=8, color="0.6", alpha=0.3, lw=0, label="infeasible", rasterized=True)
+        ax.scatter(xa[feas], xb[feas], s=14, color="#1f77b4", alpha=0.5, lw=0, label="feasible", rasterized=True)
         fa, fb = display_values(front, a), display_values(front, b)
         ax.scatter(fa, fb, s=46, color="#ff7f0e", edgecolor="k", lw=0.6, zorder=4,
                    label=f"Pareto set, all objectives ({len(front)})")

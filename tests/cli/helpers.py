@@ -7,6 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from tests._forkcli import ForkedCli
+
 #: A few subjects of each gait and dataset of the default population (3 walking, 2 running).
 SUBJECTS = "wbds-walk-s01,wbds-walk-s02,lencioni-walk-s23,fukuchi-run-g01s01,fukuchi-run-g02s21"
 WALKING = ["wbds-walk-s01", "wbds-walk-s02", "lencioni-walk-s23"]
@@ -35,12 +37,25 @@ SUMMARY_COLUMNS = [
 ]
 
 
-def run_cli(*args, cwd=None, timeout=600, env=None) -> subprocess.CompletedProcess:
-    """``python -m exodesign.cli ARGS`` in a real subprocess (text output captured; ``env``: more
-    environment variables)."""
-    env = dict(os.environ, MPLBACKEND="Agg", PYTHONWARNINGS="ignore", **(env or {}))
-    return subprocess.run([sys.executable, "-m", "exodesign.cli", *map(str, args)],
-                          capture_output=True, text=True, cwd=cwd, env=env, timeout=timeout)
+_FORKED: ForkedCli | None = None
+
+
+def run_cli(*args, cwd=None, timeout=600, env=None, fresh=False) -> subprocess.CompletedProcess:
+    """``python -m exodesign.cli ARGS`` in a process of its own (text output captured; ``env``: more
+    environment variables). Forked from a process that has imported the package
+    (``tests/_forkcli.py``) when the environment is the one that process started with (up to
+    variables no import reads); a fresh interpreter when ``fresh``, or when the environment differs."""
+    global _FORKED
+    base = dict(os.environ, MPLBACKEND="Agg", PYTHONWARNINGS="ignore")
+    full = {**base, **(env or {})}
+    args = [str(a) for a in args]
+    if not fresh:
+        if _FORKED is None:
+            _FORKED = ForkedCli(base)
+        if _FORKED.can_run(full):
+            return _FORKED.run(args, cwd=cwd, timeout=timeout, env=full)
+    return subprocess.run([sys.executable, "-m", "exodesign.cli", *args],
+                          capture_output=True, text=True, cwd=cwd, env=full, timeout=timeout)
 
 
 def assert_one_line_error(r, *tokens, code=2):

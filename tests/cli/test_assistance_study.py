@@ -11,6 +11,8 @@ from exodesign.geometry import Design
 
 from .helpers import run_cli
 
+pytestmark = pytest.mark.fast
+
 STUDY = {
     "format": "exodesign-study/1",
     "name": "assist-cli",

@@ -14,7 +14,7 @@ from exodesign.cli import cli
 
 from .helpers import TABLE_FILES, assert_one_line_error, leftovers, run_cli, snapshot
 
-pytestmark = pytest.mark.slow   # end-to-end: runs the CLI
+pytestmark = pytest.mark.fast
 
 ARGS = ["evaluate", "--subjects", "wbds-walk-s01,fukuchi-run-g01s01", "--no-figures"]
 

@@ -12,6 +12,8 @@ import yaml
 
 from .data.make_default_reference import REFERENCE, digest, run_summary, trial_rows
 
+pytestmark = pytest.mark.slow   # every trial of the whole default study
+
 STUDY = Path(__file__).parents[2] / "studies" / "default.yaml"
 
 

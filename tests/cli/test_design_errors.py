@@ -10,7 +10,7 @@ from exodesign.presets import paper_design
 
 from .helpers import assert_one_line_error, run_cli, snapshot
 
-pytestmark = pytest.mark.slow   # end-to-end: runs the CLI
+pytestmark = pytest.mark.fast
 
 
 def _dump(edit):

@@ -6,8 +6,11 @@ import json
 from pathlib import Path
 
 import optuna
+import pytest
 
 from .helpers import run_cli
+
+pytestmark = pytest.mark.slow   # three searches
 
 STUDY = Path(__file__).resolve().parents[2] / "studies" / "walking_only.yaml"
 

@@ -17,7 +17,7 @@ from exodesign.reference import path_state
 from .helpers import (KINEMATICS_COLUMNS, RUNNING, SUBJECTS, SUMMARY_COLUMNS, TABLE_FILES,
                       WALKING)
 
-pytestmark = pytest.mark.slow   # end-to-end: runs the CLI
+pytestmark = pytest.mark.fast
 
 KEY = ["subject_id", "gait", "muscle"]
 EXPECTED = {"walking": WALKING, "running": RUNNING}

@@ -7,7 +7,7 @@ from exodesign.geometry import Design
 
 from .helpers import run_cli
 
-pytestmark = pytest.mark.slow
+pytestmark = pytest.mark.slow   # the whole default study's run
 
 
 def test_recommended_design_in_every_format(default_study_run, tmp_path):

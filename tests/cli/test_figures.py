@@ -9,7 +9,7 @@ import pytest
 
 from .helpers import FIGURE_STEMS, TABLE_FILES, leftovers, run_cli
 
-pytestmark = pytest.mark.slow   # end-to-end: runs the CLI
+pytestmark = pytest.mark.fast
 
 
 @pytest.fixture(scope="module")

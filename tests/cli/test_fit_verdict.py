@@ -20,6 +20,8 @@ from exodesign.sizing import SizingLimits, size_closed_form
 
 from .helpers import RUNNING, SUBJECTS, WALKING, run_cli
 
+pytestmark = pytest.mark.fast
+
 K, S = 0.25, 0.04          # the 20 mm catalogue muscle's contraction and stretch limits
 NO_SIZE = "tibialis_anterior"   # a muscle without a catalogue size in the hand-built design: NaN limits
 REASON = "(the muscle is longer than the path standing)"

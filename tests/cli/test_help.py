@@ -1,6 +1,7 @@
-"""--help and --version."""
+"""--help and --version, each in a fresh interpreter (``python -m exodesign.cli``, not forked)."""
 from __future__ import annotations
 
+import functools
 import shutil
 import sys
 from importlib import metadata
@@ -10,9 +11,10 @@ import pytest
 
 import exodesign
 
-from .helpers import run_cli
+from . import helpers
 
-pytestmark = pytest.mark.slow   # end-to-end: runs the CLI
+pytestmark = pytest.mark.fast
+run_cli = functools.partial(helpers.run_cli, fresh=True)
 
 
 def test_help():

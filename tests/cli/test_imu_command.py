@@ -12,7 +12,7 @@ from .helpers import run_cli
 
 OPENSENSE = Path(exodesign.__file__).parent / "data" / "imu" / "opensense-imu-walking"
 
-pytestmark = pytest.mark.slow
+pytestmark = pytest.mark.fast
 
 
 def test_xsens_recording_to_gait_file_to_evaluate(tmp_path):

@@ -16,7 +16,7 @@ from tests._gaitfiles import GRF, IK, mean_cycle
 
 from .helpers import assert_one_line_error, run_cli
 
-pytestmark = pytest.mark.slow
+pytestmark = pytest.mark.fast
 CSV_ARGS = ("--gait", "walking", "--height-m", "1.75", "--no-figures", "--format", "csv")
 MOT_ARGS = ("--gait", "walking", "--height-m", "1.803", "--mass-kg", "72.6", "--model", "gait2392", "--no-figures",
             "--format", "csv")

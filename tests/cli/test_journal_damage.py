@@ -24,6 +24,8 @@ from exodesign.study import study_from_dict
 
 from .helpers import assert_one_line_error, run_cli
 
+pytestmark = pytest.mark.fast
+
 TINY = {
     "format": "exodesign-study/1",
     "name": "damage",

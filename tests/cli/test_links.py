@@ -20,6 +20,8 @@ from exodesign.optimize.run_folder import check_sweep_folder, clear_run_folder
 
 from .helpers import assert_one_line_error, run_cli, snapshot
 
+pytestmark = pytest.mark.fast
+
 STUDY = Path(__file__).resolve().parents[2] / "studies" / "default.yaml"
 
 

@@ -19,7 +19,7 @@ ROOT = Path(__file__).parents[2]
 DEFAULT = ROOT / "studies" / "default.yaml"
 REFERENCE = json.loads((ROOT / "tests" / "optima" / "reference_values.json").read_text())["default_study"]
 
-pytestmark = pytest.mark.slow
+pytestmark = pytest.mark.slow   # the whole default study's run
 
 
 def test_run_folder_is_complete(default_study_run):

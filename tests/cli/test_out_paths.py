@@ -9,6 +9,8 @@ from click.testing import CliRunner
 
 from exodesign.cli import cli
 
+pytestmark = pytest.mark.fast
+
 STUDY = Path(__file__).resolve().parents[2] / "studies" / "default.yaml"
 
 

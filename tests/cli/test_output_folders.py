@@ -14,6 +14,8 @@ from exodesign.errors import InputError
 
 from .helpers import assert_one_line_error, run_cli
 
+pytestmark = pytest.mark.fast
+
 STUDY = Path(__file__).resolve().parents[2] / "studies" / "walking_only.yaml"
 
 
@@ -164,6 +166,7 @@ def test_a_failed_start_leaves_no_folder_behind(tmp_path):
     assert sorted(p.name for p in (tmp_path / "runs").iterdir()) == ["keep.txt"]
 
 
+@pytest.mark.slow
 def test_resume_of_a_run_stopped_before_it_stored_anything_starts_it(tmp_path):
     """Killed between writing study.resolved.yaml and the first trial: --resume starts the run."""
     from exodesign.optimize.run_folder import started_but_empty
@@ -181,6 +184,7 @@ def test_resume_of_a_run_stopped_before_it_stored_anything_starts_it(tmp_path):
     assert (run / "run.json").is_file() and not started_but_empty(run, study.name)
 
 
+@pytest.mark.slow
 def test_no_figures_skips_figures_and_the_page_and_report_writes_them_later(tmp_path):
     run = tmp_path / "run"
     r = run_cli("optimize", STUDY, "--out", run, "--trials", "20", "--quiet", "--no-figures")

@@ -18,6 +18,8 @@ from exodesign.optimize.storage import RunFolderLock
 
 from .helpers import assert_one_line_error, run_cli, snapshot
 
+pytestmark = pytest.mark.fast
+
 STUDY = Path(__file__).resolve().parents[2] / "studies" / "default.yaml"
 
 
@@ -78,6 +80,7 @@ def test_export_mot_refuses_an_existing_gait_file(tmp_path):
     assert existing.read_text() == "my running cycle\n" and not (tmp_path / "walk_walking.mot").exists()
 
 
+@pytest.mark.slow
 def test_report_while_the_run_folder_is_locked_is_refused_then_works(run, tmp_path):
     """Another process holds the run folder's lock (a run still searching): refused in one line
     naming that process; once it is released, the report is written."""

@@ -9,6 +9,8 @@ import yaml
 
 from .helpers import run_cli
 
+pytestmark = pytest.mark.fast
+
 STUDY = {
     "format": "exodesign-study/1",
     "name": "robust-cli",

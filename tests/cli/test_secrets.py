@@ -19,6 +19,8 @@ from exodesign.optimize.storage import (SECRET_MASK, StorageError, check_storage
 
 from .helpers import assert_one_line_error, run_cli
 
+pytestmark = pytest.mark.fast
+
 SECRET = "Zq7-not-for-your-eyes"
 BASE = "postgresql+psycopg://ana@db.lab.example:5433/exo"
 

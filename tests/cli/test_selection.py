@@ -8,7 +8,7 @@ import pytest
 
 from .helpers import assert_one_line_error, run_cli
 
-pytestmark = pytest.mark.slow   # end-to-end: runs the CLI
+pytestmark = pytest.mark.fast
 
 
 def _ids(pop, gait, *patterns):

@@ -12,6 +12,8 @@ from exodesign.cli import cli
 
 from .helpers import run_cli
 
+pytestmark = pytest.mark.fast
+
 BASE = yaml.safe_load((Path(__file__).parents[2] / "studies" / "default.yaml").read_text())
 
 

@@ -16,6 +16,8 @@ import yaml
 
 from .helpers import WALKING, assert_one_line_error, run_cli, snapshot
 
+pytestmark = pytest.mark.fast
+
 STUDIES = Path(__file__).resolve().parents[2] / "studies"
 #: What every refusal says may change instead.
 MAY_CHANGE = "budget, time limit and workers may change on resume; start a new run for another problem"
@@ -102,6 +104,7 @@ def test_a_worker_of_another_problem_is_refused(started, tmp_path):
     assert snapshot(run) == before and _stored_trials(run) == 20
 
 
+@pytest.mark.slow
 def test_the_deterministic_mode_stores_and_checks_the_identity_too(tmp_path):
     study = _write(tmp_path / "identity.yaml", _base())
     run = tmp_path / "run"
@@ -130,6 +133,7 @@ def test_a_run_stored_by_an_older_exodesign_is_refused(started, tmp_path):
 
 
 # ---- accepted ------------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_a_resume_with_another_budget_time_limit_and_description_continues(started, tmp_path):
     _, run = started
     run = _copy(run, tmp_path)

@@ -9,6 +9,8 @@ import yaml
 
 from .helpers import assert_one_line_error, run_cli
 
+pytestmark = pytest.mark.fast
+
 STUDIES = Path(__file__).resolve().parents[2] / "studies"
 
 

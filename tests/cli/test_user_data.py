@@ -14,7 +14,7 @@ DATA = Path(exodesign.__file__).parent / "data" / "opensim-gait2392-walking"
 IK = DATA / "gait2392_subject01_walk1_ik.mot"
 GRF = DATA / "gait2392_subject01_walk1_grf.mot"
 
-pytestmark = pytest.mark.slow
+pytestmark = pytest.mark.fast
 
 
 def test_opensim_file_cut_at_heel_strikes(tmp_path):

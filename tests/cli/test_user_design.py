@@ -11,7 +11,7 @@ from exodesign.presets import paper_design
 
 from .helpers import SUBJECTS, assert_one_line_error, run_cli
 
-pytestmark = pytest.mark.slow   # end-to-end: runs the CLI
+pytestmark = pytest.mark.fast
 
 KEY = ["subject_id", "gait", "sample", "muscle"]
 

@@ -15,7 +15,7 @@ from exodesign.gait import read_opensim_table
 from tests._gaitfiles import GRF, IK, RUN_IK, renamed_grf
 from .helpers import assert_one_line_error, run_cli
 
-pytestmark = pytest.mark.slow
+pytestmark = pytest.mark.fast
 STUDIES = __import__("pathlib").Path(__file__).resolve().parents[2] / "studies"
 WALK = ("--gait", "walking", "--height-m", "1.803", "--mass-kg", "72.6", "--model", "gait2392", "--no-figures")
 
@@ -122,6 +122,7 @@ def _user_study(tmp_path):
     return path
 
 
+@pytest.mark.slow
 def test_run_on_user_files_names_them_absolute_and_a_copied_run_folder_exports_and_works(tmp_path):
     study = _user_study(tmp_path)
     run = tmp_path / "run"

@@ -18,6 +18,8 @@ import yaml
 
 from .helpers import assert_one_line_error, run_cli
 
+pytestmark = pytest.mark.fast
+
 TINY = {
     "format": "exodesign-study/1",
     "name": "checks",
@@ -168,6 +170,7 @@ def test_remove_unused_run_dir_keeps_a_run_that_stored_trials(tmp_path):
 
 
 # ---- the seed a resumed run's report states ------------------------------------------------------
+@pytest.mark.slow
 def test_resume_with_another_seed_reports_the_runs_seed(tmp_path):
     path = _study(tmp_path)
     run = tmp_path / "run"
@@ -187,6 +190,7 @@ def test_resume_with_another_seed_reports_the_runs_seed(tmp_path):
         assert r.returncode in (0, 3), r.stderr
 
 
+@pytest.mark.slow
 def test_a_plain_resume_says_one_seed(tmp_path):
     path = _study(tmp_path)
     run = tmp_path / "run"

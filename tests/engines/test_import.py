@@ -3,6 +3,10 @@ import subprocess
 import sys
 import textwrap
 
+import pytest
+
+pytestmark = pytest.mark.fast
+
 
 def test_engines_import_without_opensim_and_mujoco():
     code = textwrap.dedent("""

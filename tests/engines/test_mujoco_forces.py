@@ -26,7 +26,7 @@ from exodesign.pressures import PAIRS, design_pressures  # noqa: E402
 from .._sampling import pick_by_height  # noqa: E402
 from .conftest import record  # noqa: E402
 
-pytestmark = pytest.mark.engines
+pytestmark = [pytest.mark.slow, pytest.mark.engines]
 
 #: Assistance of the moment checks: 30 % of the plantarflexor moment 40–62 %, 20 % of the hip
 #: flexor moment 50–75 %, 20 % of the knee extensor moment 0–15 % of the cycle.

@@ -25,7 +25,7 @@ from exodesign.reference import pose, rotation  # noqa: E402
 
 from .conftest import TOL, record  # noqa: E402
 
-pytestmark = pytest.mark.engines
+pytestmark = [pytest.mark.slow, pytest.mark.engines]
 
 _MODELS: dict = {}
 

@@ -20,7 +20,7 @@ from .._sampling import pick_by_height  # noqa: E402
 from .conftest import record  # noqa: E402
 from .test_mujoco_forces import N_WEARERS, _pressures, mixed_design  # noqa: E402
 
-pytestmark = pytest.mark.engines
+pytestmark = [pytest.mark.slow, pytest.mark.engines]
 
 #: Every 5th sample of a 101-sample cycle: 21 per cycle.
 STEP = 5

@@ -9,6 +9,8 @@ from exodesign.export import export
 
 from .conftest import make_run_folder
 
+pytestmark = pytest.mark.fast
+
 
 def _listing(folder):
     return sorted(str(p.relative_to(folder)) for p in folder.rglob("*"))

@@ -10,6 +10,8 @@ from exodesign.gait import read_opensim_table
 
 from .conftest import TOL, make_run_folder, record
 
+pytestmark = pytest.mark.fast
+
 
 def mot_angles(path, knee="flexion"):
     """(time [T], model angles [T, 3] rad) of an exported .mot."""

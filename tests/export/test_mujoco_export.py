@@ -17,7 +17,7 @@ from exodesign.kinematics import design_tendon_lengths, evaluate  # noqa: E402
 
 from .conftest import TOL, record  # noqa: E402
 
-pytestmark = pytest.mark.engines
+pytestmark = [pytest.mark.slow, pytest.mark.engines]
 
 
 def _export_file(design, tmp_path, height=None):

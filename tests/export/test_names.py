@@ -8,10 +8,11 @@ import pytest
 from exodesign.export.command import export
 from exodesign.presets import paper_design
 
+pytestmark = [pytest.mark.slow, pytest.mark.engines]
+
 NAME = "my design <a&b> / 'x' -- \"y\""
 
 
-@pytest.mark.engines
 @pytest.mark.parametrize("fmt", ["osim", "mjcf"])
 def test_special_characters_in_the_design_name(tmp_path, fmt):
     d = dataclasses.replace(paper_design(), name=NAME, description="a <b> & c -- d")

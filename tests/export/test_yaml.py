@@ -12,6 +12,8 @@ from exodesign.presets import paper_design
 
 from .conftest import make_run_folder, variant_design
 
+pytestmark = pytest.mark.fast
+
 
 def _round_trip(out, design):
     loaded = Design.from_yaml(out)

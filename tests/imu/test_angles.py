@@ -8,6 +8,8 @@ from scipy.spatial.transform import Rotation
 from exodesign.imu.angles import joint_euler, sagittal_angle
 from exodesign.imu import calibration as cal
 
+pytestmark = pytest.mark.fast
+
 
 def test_zxy_sequence_returns_the_angles_it_was_built_from():
     rng = np.random.default_rng(3)

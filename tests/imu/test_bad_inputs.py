@@ -14,6 +14,8 @@ from exodesign.imu.synthetic import make_recording, write_csv
 
 from .conftest import OPENSENSE, quiet, xsens_files
 
+pytestmark = pytest.mark.fast
+
 STO = OPENSENSE / "opensense_walking_orientations.sto"
 STO_MAP = OPENSENSE / "exodesign_mapping_sto.yaml"
 

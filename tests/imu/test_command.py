@@ -19,6 +19,8 @@ from exodesign.imu.synthetic import default_cycles, make_recording, write_csv
 from .conftest import OPENSENSE, quiet
 from .test_bad_inputs import _mapping_text
 
+pytestmark = pytest.mark.fast
+
 STO = OPENSENSE / "opensense_walking_orientations.sto"
 STO_MAP = OPENSENSE / "exodesign_mapping_sto.yaml"
 
@@ -62,6 +64,7 @@ def test_gait_file_is_read_by_the_gait_layer(sto_run):
         assert np.degrees(s.angles[:, 1]).max() == pytest.approx(meta["per_side"][side]["knee_flexion_peak_deg"])
 
 
+@pytest.mark.slow  # the CLI in a fresh process
 def test_exodesign_evaluate_accepts_it(sto_run, tmp_path):
     env = dict(os.environ, MPLBACKEND="Agg")
     p = subprocess.run([sys.executable, "-m", "exodesign.cli", "evaluate", "--data", str(sto_run),

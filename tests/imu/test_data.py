@@ -5,6 +5,8 @@ import pytest
 
 from .conftest import DATA, GAITMAP, OPENSENSE
 
+pytestmark = pytest.mark.fast
+
 
 @pytest.mark.parametrize("folder,licence,first_words", [
     (OPENSENSE, "LICENSE.txt", "Apache License"),

@@ -10,6 +10,8 @@ from exodesign.imu.events import match_events, sensor_events
 
 from .conftest import GAITMAP
 
+pytestmark = pytest.mark.fast
+
 RATE = 204.8   # Hz, the dataset's documented rate (no time column)
 
 

@@ -13,6 +13,8 @@ from exodesign.imu import process_imu, process_sensors, read_mapping
 from .conftest import OPENSENSE, quiet
 from .xsens_layouts import EARTH_FIELD, MAPPING, mapping_with_pelvis_forward, without_orientation
 
+pytestmark = pytest.mark.fast
+
 
 @pytest.fixture(scope="module")
 def raw(tmp_path_factory):

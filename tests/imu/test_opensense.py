@@ -10,6 +10,8 @@ from exodesign.imu.mapping import read_mapping
 
 from .conftest import OPENSENSE, xsens_files
 
+pytestmark = pytest.mark.fast
+
 # the two inputs hold the same orientations (the .sto was written from the Xsens files, six
 # decimals): their joint angles must agree to this
 AGREEMENT_DEG = 0.01

@@ -13,6 +13,8 @@ from exodesign.imu import process_imu, read_mapping
 from .conftest import quiet, xsens_files
 from .xsens_layouts import MAPPING, mapping_with_pelvis_forward, without_orientation
 
+pytestmark = pytest.mark.fast
+
 
 @pytest.fixture(scope="module")
 def raw(tmp_path_factory):

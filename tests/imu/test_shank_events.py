@@ -10,6 +10,8 @@ from exodesign.imu.events import match_events
 
 from .conftest import OPENSENSE, quiet, xsens_files
 
+pytestmark = pytest.mark.fast
+
 
 @pytest.fixture(scope="module")
 def opensense():

@@ -11,6 +11,8 @@ from exodesign.imu.records import G
 
 from .conftest import quiet
 
+pytestmark = pytest.mark.fast
+
 ORIENTATION_RMSE_DEG = 0.1    # orientations given: exact up to the calibration
 RAW_RMSE_DEG = 3.0            # raw gyroscope + accelerometer through imufusion (docs/imu.md)
 

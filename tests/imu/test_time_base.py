@@ -11,6 +11,8 @@ from exodesign.imu import process_imu, read_imu_file, read_mapping
 from .conftest import OPENSENSE, quiet
 from .xsens_layouts import split, write
 
+pytestmark = pytest.mark.fast
+
 STO = OPENSENSE / "opensense_walking_orientations.sto"
 STO_MAP = OPENSENSE / "exodesign_mapping_sto.yaml"
 FOOT_R = sorted(OPENSENSE.glob("MT_*00B421EF.txt"))[0]

@@ -11,6 +11,8 @@ from exodesign.imu import process_imu, read_imu_file, read_mapping, read_xsens_t
 from .conftest import quiet, xsens_files
 from .xsens_layouts import MAPPING, rewrite_all, split, write
 
+pytestmark = pytest.mark.fast
+
 FOOT_R = [f for f in xsens_files() if f.name.endswith("00B421EF.txt")][0]
 
 

@@ -12,6 +12,8 @@ from exodesign.optimize.runner import run_study
 from exodesign.optimize.setup import build_problem
 from exodesign.study import study_from_dict
 
+pytestmark = pytest.mark.fast
+
 STUDY = {
     "name": "grid",
     "population": {"subjects": ["wbds-walk-s0*", "lencioni-walk-s2*", "fukuchi-run-g01s0*"]},
@@ -31,7 +33,6 @@ STUDY = {
 }
 
 
-@pytest.mark.slow
 def test_optimizer_reaches_the_brute_force_hypervolume(tmp_path):
     study = study_from_dict(STUDY)
     problem = build_problem(study)

@@ -24,6 +24,8 @@ from exodesign.study import study_from_dict
 
 from ..optimize._synthetic import SyntheticEvaluation
 
+pytestmark = pytest.mark.fast
+
 A, T, TAU = math.radians(30.0), 1.1, 10.0         # amplitude [rad], period [s], required torque [N·m]
 SIZE = get_size("20mm")
 KAPPA, STRETCH, P = 0.20, 0.04, 6.0e5

@@ -48,6 +48,8 @@ from exodesign.study import study_from_dict
 
 from ..optimize._synthetic import SyntheticEvaluation
 
+pytestmark = pytest.mark.fast
+
 SIZE = get_size("20mm")
 K, S = SIZE.max_contraction, SIZE.max_stretch                  # McKibben limits (the draws')
 MARGIN_K, MARGIN_S = 0.03, 0.025                               # the default study's margins

@@ -9,6 +9,8 @@ from exodesign.sizing import SizingLimits, size_closed_form, size_cvxpy
 
 from ..conftest import random_design
 
+pytestmark = pytest.mark.fast
+
 
 @pytest.fixture(scope="module")
 def extremes(population):

@@ -23,6 +23,8 @@ from exodesign.optimize.samplers import (CONSTRAINTS_PREFIX, GENERATION_KEY, Nat
 
 from ._synthetic import SyntheticProblem, synthetic_study
 
+pytestmark = pytest.mark.fast
+
 STUDY_FILE = Path(__file__).parents[2] / "studies" / "default.yaml"
 
 

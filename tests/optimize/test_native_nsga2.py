@@ -17,6 +17,8 @@ from exodesign.optimize.samplers import GENERATION_KEY, NativeNSGAII
 
 from ._synthetic import SyntheticProblem, synthetic_study
 
+pytestmark = pytest.mark.fast
+
 
 def _space(problem, step=None):
     sp = problem.space

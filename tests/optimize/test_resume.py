@@ -20,6 +20,8 @@ from exodesign.optimize.storage import (BatchedJournalFileBackend, RunFolderLock
 
 from ._synthetic import SyntheticProblem, synthetic_study
 
+pytestmark = pytest.mark.fast
+
 REPO = Path(__file__).resolve().parents[2]
 
 
@@ -217,9 +219,13 @@ _CHILD = textwrap.dedent("""
 """)
 
 
-@pytest.mark.parametrize("pop, budget, delay, kill_after", [(10, 400, 0.03, 40), (50, 20000, 0.0, 300)])
-def test_sigkill_mid_run_then_resume_loses_and_repeats_nothing(tmp_path, pop, budget, delay, kill_after):
-    """Kill -9 while evaluating (slow problem) or while bookkeeping/writing (fast problem)."""
+@pytest.mark.slow
+@pytest.mark.parametrize("pop, budget, delay, kill_after, resumed",
+                         [(10, 400, 0.03, 40, 400), (50, 20000, 0.0, 300, 1000)])
+def test_sigkill_mid_run_then_resume_loses_and_repeats_nothing(tmp_path, pop, budget, delay, kill_after, resumed):
+    """Kill -9 while evaluating (slow problem) or while bookkeeping/writing (fast problem), then
+    resume: to the budget, or ``resumed`` trials past the stored ones if that comes first (the
+    fast problem's budget only keeps it running until the kill)."""
     run = tmp_path / "run"
     journal = run / "study.journal"
     env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
@@ -252,11 +258,12 @@ def test_sigkill_mid_run_then_resume_loses_and_repeats_nothing(tmp_path, pop, bu
     assert json.loads((run / "run.json").read_text())["status"] == "running"   # it did not get to say more
     before = {t.number: _key(t) for t in persisted}
 
-    res = run_study(synthetic_study(population_size=pop, trials=budget, seed=11), SyntheticProblem(), run,
+    total = min(budget, len(persisted) + resumed)
+    res = run_study(synthetic_study(population_size=pop, trials=total, seed=11), SyntheticProblem(), run,
                     resume=True, progress=False)
     final = _read_journal(journal)["t"]
-    assert res.n_trials == budget and len(final) == budget
-    assert [t.number for t in final] == list(range(budget))
+    assert res.n_trials == total and len(final) == total
+    assert [t.number for t in final] == list(range(total))
     assert all(t.state == TrialState.COMPLETE for t in final)
     assert all(_key(final[k]) == v for k, v in before.items())          # every persisted trial, unchanged
     assert res.resumed_from == len(persisted)

@@ -18,6 +18,8 @@ from exodesign.optimize.storage import load_run_study
 
 from ._synthetic import SyntheticProblem, synthetic_study
 
+pytestmark = pytest.mark.fast
+
 
 def _journal_study(run_dir, name="t"):
     """The stored study read with optuna's own journal backend (not ours)."""

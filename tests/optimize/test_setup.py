@@ -11,6 +11,8 @@ from exodesign.errors import InputError
 from exodesign.optimize.setup import build_problem, select_gaits
 from exodesign.study import study_from_dict
 
+pytestmark = pytest.mark.fast
+
 SPACE = {"variables": [{"delta_m": [-0.01, 0.01]}]}
 
 

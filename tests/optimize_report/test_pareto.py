@@ -9,6 +9,8 @@ from exodesign.optimize import pareto as P
 
 from .helpers import fill
 
+pytestmark = pytest.mark.fast
+
 
 def brute_force_nondominated(F):
     n = len(F)

@@ -23,6 +23,8 @@ from exodesign.study import study_from_dict
 
 from .helpers import STUDY, fill
 
+pytestmark = pytest.mark.fast
+
 ROBUST = {**STUDY, "name": "tiny_robust",
           "population": {"subjects": ["wbds-walk-s0[1-6]", "fukuchi-run-g01s0[1-6]"]},
           "robustness": {"draws": 16, "attachment_mm": 1.0, "pelvic_tilt_deg": 0.0, "segment_scale_sd": 0.0,
@@ -41,7 +43,8 @@ def robust_run(tmp_path_factory):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         meta = report_run(folder, study, problem, ostudy, seed=5, storage_url=str(folder / "study.journal"),
-                                command="exodesign optimize tiny_robust.yaml", status="completed")
+                          command="exodesign optimize tiny_robust.yaml", status="completed",
+                          make_figures=False)       # no test here reads a figure
     return folder, study, problem, meta
 
 
@@ -50,6 +53,7 @@ def _rows(path):
         return list(csv.DictReader(f))
 
 
+@pytest.mark.slow
 def test_held_out_wearers_are_never_searched(robust_run):
     _, _, problem, _ = robust_run
     for g, gd in problem.gaits.items():
@@ -61,6 +65,7 @@ def test_held_out_wearers_are_never_searched(robust_run):
     assert {g: gs.n_subjects for g, gs in problem.holdout.items()} == {"walking": 2, "running": 2}
 
 
+@pytest.mark.slow
 def test_one_recommended_design_everywhere(robust_run):
     folder, _, problem, meta = robust_run
     rec = meta["recommended"]
@@ -86,6 +91,7 @@ def test_one_recommended_design_everywhere(robust_run):
     assert "designs/recommended.yaml" in text.split("## What was searched")[0]
 
 
+@pytest.mark.slow
 def test_verdict_counts_agree_with_evaluate(robust_run):
     folder, _, problem, meta = robust_run
     v = meta["verdict"]
@@ -144,6 +150,7 @@ def test_same_seed_same_draws_and_common_random_numbers():
     np.testing.assert_array_equal(ea.fit_share, eb.fit_share[::-1])
 
 
+@pytest.mark.slow
 def test_margins_that_make_the_lp_infeasible_are_named(tmp_path):
     data = {**ROBUST, "name": "too_much_margin", "margins": {"contraction_points": 24.0, "stretch_points": 2.9}}
     data.pop("robustness")

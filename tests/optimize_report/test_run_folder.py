@@ -17,6 +17,8 @@ from exodesign.study import load_study
 
 from .helpers import fill, make_problem, make_study
 
+pytestmark = pytest.mark.fast
+
 
 def test_every_file(run):
     f = run.folder
@@ -123,6 +125,7 @@ def test_near_bound_rule():
     assert P.near_bound([0.5, -1.0, -1.0], names, l0, 0.002) == ["sizing.hamstring"]
 
 
+@pytest.mark.slow
 def test_report_from_run_dir_rewrites(run, tmp_path):
     import shutil
 
@@ -141,6 +144,7 @@ def test_report_from_run_dir_rewrites(run, tmp_path):
     assert (folder / "journal.log").read_bytes() == (run.folder / "journal.log").read_bytes()
 
 
+@pytest.mark.slow
 def test_nothing_feasible_writes_least_infeasible_report(tmp_path):
     study = make_study(requirements=[{"action": "knee_flexion", "gait": "walking", "torque_nm": 1500.0}])
     problem = make_problem(study)
@@ -182,6 +186,7 @@ def test_objectives_subset_and_shared_tendon(tmp_path):
     assert "shared tendon" in (tmp_path / "report.md").read_text()
 
 
+@pytest.mark.slow
 def test_per_subject_tendon_is_flagged(tmp_path):
     """Per-subject tendons cannot be written into one design file: the report says so loudly."""
     study = make_study(design_space={**make_study().design_space.model_dump(mode="json"), "tendon": "per_subject"})
@@ -193,6 +198,7 @@ def test_per_subject_tendon_is_flagged(tmp_path):
     assert "> **WARNING:**" in (tmp_path / "report.md").read_text()
 
 
+@pytest.mark.slow
 def test_single_objective_study(tmp_path):
     study = make_study(gaits={"running": {}}, objectives=["running_velocity"], requirements=[],
                        population={"subjects": ["fukuchi-run-g01s0[1-3]"]})

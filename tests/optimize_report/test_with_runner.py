@@ -10,6 +10,8 @@ from exodesign.optimize import runner
 from exodesign.optimize.run_folder import write_resolved_study
 from exodesign.runs import report_from_run_dir, report_run
 
+pytestmark = pytest.mark.slow   # a search and its report each
+
 
 def test_runner_folder_report(tmp_path, tiny_study, tiny_problem):
     run_dir = tmp_path / "run"

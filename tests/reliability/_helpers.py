@@ -97,6 +97,19 @@ def wait_for(predicate, timeout, what, proc=None, poll=0.02):
     raise AssertionError(f"timed out waiting for {what}")
 
 
+def group_gone(pgid: int) -> bool:
+    """No process of process group ``pgid`` is left but zombies (``/proc``): a killed run's
+    launcher, fork server and workers have all ended."""
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            state, _, group = stat.read_text().rsplit(")", 1)[1].split()[:3]
+        except (OSError, IndexError):
+            continue                                   # ended while being read
+        if int(group) == pgid and state != "Z":
+            return False
+    return True
+
+
 def count_stored(run_dir, url, name="t") -> int:
     """Finished trials stored so far, cheaply (the kill tests poll it): PostgreSQL one COUNT query;
     the journal its trial-creation records (every finished trial is one ``{"op_code":4,…}`` line)."""

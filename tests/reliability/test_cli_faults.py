@@ -58,7 +58,8 @@ def intact(run: Path) -> None:
 def test_the_disk_fills_while_the_report_is_written(tmp_path):
     study = small_study(tmp_path, "full", trials=800)
     run = tmp_path / "run"
-    r = run_cli("optimize", study, "--out", run, "--quiet")
+    # the finished search the resume below reports on (the figures: written by `report` at the end)
+    r = run_cli("optimize", study, "--out", run, "--quiet", "--no-figures")
     assert r.returncode == 0, r.stderr[-3000:]
     before = [key(t) for t in stored_trials(run, None, name="full")]
     # the search is done (the resume stores nothing), the journal is not appended to; each file the

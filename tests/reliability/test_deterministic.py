@@ -13,7 +13,7 @@ from exodesign.optimize.workers import chunk_bounds, deterministic_chunks, gener
 
 from ._helpers import assert_complete_exactly_once, child, run_child, stored_trials, wait_for
 
-pytestmark = pytest.mark.slow
+pytestmark = pytest.mark.fast
 
 
 def outcome(t):
@@ -30,12 +30,13 @@ def launch(run, url, *args):
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("algorithm", ["nsga2", "tpe"])
 def test_same_seed_same_trials_for_one_two_and_four_workers(tmp_path, shared_storage, algorithm):
     kind, url = shared_storage
     if kind == "postgres" and algorithm == "tpe":
         pytest.skip("the storage does not depend on the sampler: TPE is checked on the journal")
-    budget, pop = 330, 30                      # the last generation is cut by the budget
+    budget, pop = 160, 30                      # 5 generations of 30, and a 6th cut to 10 by the budget
     runs = {}
     for name, workers in (("w4a", 4), ("w4b", 4), ("w1", 1), ("w2", 2)):
         run = tmp_path / name
@@ -52,6 +53,7 @@ def test_same_seed_same_trials_for_one_two_and_four_workers(tmp_path, shared_sto
     assert len({o[2] for o in runs["w1"]}) > budget // 2                 # a search, not one design repeated
 
 
+@pytest.mark.slow
 def test_resume_continues_the_same_sequence(tmp_path, shared_storage):
     """Stopped at 150 trials and resumed with another worker count to 300: the trials of a run
     straight to 300 (a resume neither re-proposes nor changes the stream)."""
@@ -66,6 +68,7 @@ def test_resume_continues_the_same_sequence(tmp_path, shared_storage):
     assert len(a) == 300 and a == b
 
 
+@pytest.mark.slow
 def test_a_worker_killed_holding_a_chunk_changes_nothing(tmp_path):
     """One of three workers hangs inside its chunk and is SIGKILLed: the others see that its
     process is gone, evaluate its chunk, and the run equals an undisturbed one."""
@@ -88,6 +91,7 @@ def test_a_worker_killed_holding_a_chunk_changes_nothing(tmp_path):
     assert [outcome(t) for t in stored_trials(run, None)] == [outcome(t) for t in stored_trials(ref, None)]
 
 
+@pytest.mark.slow
 def test_a_free_run_is_not_resumed_deterministically(tmp_path):
     run = tmp_path / "run"
     code, out, err = run_child("launch", run, "--workers", 2, "--trials", 40, "--pop", 10)

@@ -13,8 +13,8 @@ import time
 import pytest
 from optuna.trial import TrialState
 
-from ._helpers import (assert_complete_exactly_once, child, count_stored, key, run_child, stored_trials, wait_for,
-                       worker_pids)
+from ._helpers import (assert_complete_exactly_once, child, count_stored, group_gone, key, run_child, stored_trials,
+                       wait_for, worker_pids)
 
 pytestmark = pytest.mark.slow
 
@@ -149,7 +149,7 @@ def _kill_and_resume(tmp_path, i, url, rng):
     assert p.poll() is None, f"run {i} ended before the kill"
     os.killpg(p.pid, signal.SIGKILL)
     p.communicate(timeout=60)
-    time.sleep(0.2)
+    wait_for(lambda: group_gone(p.pid), 30, f"the processes of run {i} to end")
     before = {t.number: key(t) for t in stored_trials(run, url)}
     assert all(t.state == TrialState.COMPLETE for t in stored_trials(run, url))
     # what a user does: --resume; if there is nothing to resume (killed before the study existed), start it

@@ -17,6 +17,8 @@ from exodesign.optimize.storage import same_storage, shown_url, stored_url
 
 from ._helpers import ENV
 
+pytestmark = pytest.mark.fast
+
 SECRET = "Pw-9f3kq-never-on-disk"
 
 STUDY = {
@@ -26,7 +28,7 @@ STUDY = {
     "design_space": {"variables": [{"muscles": "all", "points": ["origin", "insertion"],
                                     "coordinates": ["along", "offset"], "delta_m": [-0.03, 0.03]}]},
     "objectives": ["walking_velocity", "running_velocity", "volume"],
-    "optimizer": {"population_size": 20, "trials": 120, "seed": 2, "polish": "none"},
+    "optimizer": {"population_size": 8, "trials": 16, "seed": 2, "polish": "none"},
 }
 
 
@@ -35,11 +37,6 @@ def _with_password(url: str) -> str:
     user_host = p.netloc.split("@", 1)
     user, host = (user_host[0], user_host[1]) if len(user_host) == 2 else ("postgres", user_host[0])
     return urlunsplit((p.scheme, f"{user.split(':')[0]}:{SECRET}@{host}", p.path, p.query, p.fragment))
-
-
-def _cli(*args, cwd):
-    return subprocess.run([sys.executable, "-m", "exodesign.cli", *map(str, args)], cwd=cwd, env=ENV,
-                          capture_output=True, text=True, timeout=600)
 
 
 def test_stored_url_drops_only_the_password():
@@ -51,53 +48,10 @@ def test_stored_url_drops_only_the_password():
     assert stored_url(None) is None
 
 
-@pytest.mark.slow
-def test_a_password_in_the_storage_url_is_written_nowhere(tmp_path, pg_url):
-    url = _with_password(pg_url)
-    assert SECRET in url
-    study = tmp_path / "secret.yaml"
-    study.write_text(yaml.safe_dump({**STUDY, "storage": url}))
-    run = tmp_path / "run"
-    outputs = []
-    r = _cli("optimize", study, "--out", run, "--storage", url, "--workers", "2", "--quiet", cwd=tmp_path)
-    outputs.append(r.stdout + r.stderr)
-    assert r.returncode in (0, 3), r.stderr[-2000:]
-    # the run is continued and reported without the password being given again (the test server trusts)
-    r = _cli("report", run, cwd=tmp_path)
-    outputs.append(r.stdout + r.stderr)
-    assert r.returncode in (0, 3), r.stderr[-2000:]
-    r = _cli("worker", run, "--storage", url, "--trials", "140", "--quiet", cwd=tmp_path)
-    outputs.append(r.stdout + r.stderr)
-    assert r.returncode == 0, r.stderr[-2000:]
-    files = [p for p in run.rglob("*") if p.is_file()]
-    assert any(p.name == "report.md" for p in files) and any(p.name == "run.json" for p in files)
-    hits = [str(p.relative_to(run)) for p in files if SECRET.encode() in p.read_bytes()]
-    assert hits == []
-    assert all(SECRET not in o for o in outputs)
-    # every row of every table of the shared database
-    import psycopg
-
-    p = urlsplit(pg_url)
-    with psycopg.connect(urlunsplit(("postgresql",) + tuple(p[1:])), autocommit=True) as c:
-        tables = [t for (t,) in c.execute("SELECT tablename FROM pg_tables WHERE schemaname = 'public'")]
-        assert "study_system_attributes" in tables and "study_user_attributes" in tables
-        n_rows = 0
-        for t in tables:
-            for row in c.execute(f'SELECT * FROM "{t}"'):
-                n_rows += 1
-                assert SECRET not in repr(row), (t, row)
-    assert n_rows > 140
-    # the record names the storage without the password
-    import json
-
-    info = json.loads((run / "run.json").read_text())
-    assert info["storage_url"] == stored_url(url) and same_storage(info["storage_url"], url)
-
-
 #: The secret in PGPASSWORD (the test server trusts: libpq may send it, nothing may echo it).
 ENV_SECRET = "Env-7hq2-never-echoed"
 
-TINY = {**STUDY, "name": "forms", "optimizer": {"population_size": 8, "trials": 16, "seed": 2, "polish": "none"}}
+TINY = {**STUDY, "name": "forms"}
 
 
 def _form(url: str, form: str, passfile: str) -> str:
@@ -113,7 +67,8 @@ def _form(url: str, form: str, passfile: str) -> str:
     return urlunsplit((p.scheme, p.netloc, p.path, "&".join(x for x in (p.query, extra) if x), p.fragment))
 
 
-def _all_rows(pg_url) -> tuple[int, list]:
+def _all_rows(pg_url) -> tuple[list, int, list]:
+    """Every row of every table of the database: (table names, number of rows, rows naming a secret)."""
     import psycopg
 
     p = urlsplit(pg_url)
@@ -125,7 +80,7 @@ def _all_rows(pg_url) -> tuple[int, list]:
                 n += 1
                 if SECRET in repr(row) or ENV_SECRET in repr(row):
                     hits.append((t, row))
-    return n, hits
+    return tables, n, hits
 
 
 @pytest.mark.slow
@@ -148,7 +103,9 @@ def test_no_form_of_the_password_is_written_or_echoed(tmp_path, pg_url, form):
         return r
 
     outputs: list[str] = []
-    r = cli("optimize", study, "--out", run, "--storage", url, "--workers", "2", "--quiet", "--no-figures")
+    # the figures once (the userinfo form), as a user runs it; the report below writes them for every form
+    figures = [] if form == "userinfo" else ["--no-figures"]
+    r = cli("optimize", study, "--out", run, "--storage", url, "--workers", "2", "--quiet", *figures)
     if form == "upper_case":
         # libpq's keywords are lower case: the server is not reached — one line, the secret masked
         assert r.returncode == 2 and len(r.stderr.splitlines()) == 1 and "PASSWORD=***" in r.stderr, r.stderr
@@ -168,6 +125,8 @@ def test_no_form_of_the_password_is_written_or_echoed(tmp_path, pg_url, form):
         info = json.loads((run / "run.json").read_text())
         assert info["storage_url"] == stored_url(url) and same_storage(info["storage_url"], url)
     assert all(SECRET not in o and ENV_SECRET not in o for o in outputs), outputs
-    n_rows, hits = _all_rows(pg_url)
+    tables, n_rows, hits = _all_rows(pg_url)
     assert hits == []
-    assert n_rows > 20 or form == "upper_case"          # (upper case: the server was never reached, no tables)
+    if form != "upper_case":                            # (upper case: the server was never reached, no tables)
+        assert "study_system_attributes" in tables and "study_user_attributes" in tables
+        assert n_rows > 20

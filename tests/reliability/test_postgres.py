@@ -1,5 +1,5 @@
 """Against a real PostgreSQL server: the bulk writer is optuna-identical, the budget is exact under
-racing writers, and the single-process runner works on it (fast)."""
+racing writers, and the single-process runner works on it."""
 from __future__ import annotations
 
 import json
@@ -14,6 +14,8 @@ from exodesign.optimize.storage import SharedStore, open_storage
 from tests.optimize._synthetic import SyntheticProblem, synthetic_study
 
 from ._helpers import child
+
+pytestmark = pytest.mark.fast
 
 
 def _full(t):
@@ -79,6 +81,7 @@ def test_racing_writers_never_pass_the_budget(tmp_path, request, kind):
     assert all((b - a) % 7 == 0 or b == budget for a, b in runs), runs
 
 
+@pytest.mark.slow
 def test_single_process_runner_on_postgres(tmp_path, pg_url):
     """run_study (no --workers) on PostgreSQL: one bulk transaction per generation."""
     res = run_study(synthetic_study(population_size=50, trials=500), SyntheticProblem(n_var=24), tmp_path / "run",

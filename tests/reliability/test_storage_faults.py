@@ -14,7 +14,7 @@ from tests.optimize._synthetic import SyntheticProblem, synthetic_study
 
 from ._helpers import assert_complete_exactly_once, key, run_child, stored_trials
 
-pytestmark = pytest.mark.slow
+pytestmark = pytest.mark.fast
 
 
 def _first_run(run, budget=100, workers=2):
@@ -23,6 +23,7 @@ def _first_run(run, budget=100, workers=2):
     return {t.number: key(t) for t in stored_trials(run, None)}
 
 
+@pytest.mark.slow
 def test_truncated_journal_keeps_every_whole_record(tmp_path):
     """A journal cut at any byte (a copy cut short, a kill mid-append): resuming keeps every whole
     record, drops the partial one (logged in run.json) and completes the budget."""
@@ -50,6 +51,7 @@ def test_truncated_journal_keeps_every_whole_record(tmp_path):
             assert any("partial last record" in n for n in out["notes"])
 
 
+@pytest.mark.slow
 def test_corrupted_journal_is_a_clear_error_then_salvage_recovers(tmp_path):
     run = tmp_path / "run"
     before = _first_run(run)
@@ -98,6 +100,7 @@ def test_salvage_refuses_what_it_cannot_do_safely(tmp_path):
     assert j.read_bytes() == before
 
 
+@pytest.mark.slow
 def test_unwritable_output_folder_fails_before_any_work():
     """No permission to write the run folder: a one-line StorageError naming it; nothing evaluated."""
     import shutil
@@ -124,6 +127,7 @@ def test_unwritable_output_folder_fails_before_any_work():
         shutil.rmtree(top, ignore_errors=True)
 
 
+@pytest.mark.slow
 def test_full_output_folder_stores_nothing_partial_then_resumes(tmp_path):
     """The journal cannot grow (a full disk; here RLIMIT_FSIZE, so writes really fail mid-way):
     the generation being written is cut back out of the file, the error says so, every trial written
@@ -149,6 +153,7 @@ def test_full_output_folder_stores_nothing_partial_then_resumes(tmp_path):
     assert all(key(trials[n]) == k for n, k in mid.items())
 
 
+@pytest.mark.slow
 def test_full_output_folder_with_several_workers(tmp_path):
     """Same with 2 workers: each fails cleanly (nothing partial), the launcher reports failure."""
     run = tmp_path / "run"

@@ -15,6 +15,8 @@ from exodesign.optimize.storage import (BatchedJournalFileBackend, JournalCorrup
                                         StorageError, open_storage)
 from exodesign.optimize.workers import is_shared_url, worker_seed, workers_mode
 
+pytestmark = pytest.mark.fast
+
 
 def test_worker_seeds_are_seedsequence_spawns():
     assert worker_seed(7, 3) == int(np.random.SeedSequence(7, spawn_key=(3,)).generate_state(1, np.uint32)[0])

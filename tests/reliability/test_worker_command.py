@@ -19,9 +19,10 @@ from exodesign.optimize.workers import resolve_worker_target, worker_command, wo
 from ._helpers import (ENV, REPO, assert_complete_exactly_once, brute_force_pareto, child, count_stored,
                        stored_trials, wait_for)
 
-pytestmark = pytest.mark.slow
+pytestmark = pytest.mark.fast
 
 
+@pytest.mark.slow
 def test_workers_join_a_running_launcher(tmp_path, shared_storage):
     """A launcher with 2 local workers + 2 separate worker processes (as on other hosts) on one study."""
     kind, url = shared_storage
@@ -62,14 +63,16 @@ def _small_study(tmp_path, trials=300):
     return path
 
 
+@pytest.mark.slow
 def test_worker_on_a_run_folder_then_the_report(tmp_path):
     """Real problem through the CLI: `exodesign optimize --workers 2 --trials 300`, then `exodesign
     worker RUN_DIR --trials 450` continues the same study from another process; `exodesign report`
     rebuilds everything from the shared storage, the workers and their seeds included."""
     study_file = _small_study(tmp_path, trials=200)
     run = tmp_path / "run"
+    # (its figures: written by the report at the end, from all 450 trials)
     r = subprocess.run([sys.executable, "-m", "exodesign.cli", "optimize", str(study_file), "--out", str(run),
-                        "--workers", "2", "--trials", "300", "--quiet"], cwd=tmp_path, env=ENV,
+                        "--workers", "2", "--trials", "300", "--quiet", "--no-figures"], cwd=tmp_path, env=ENV,
                        capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-3000:]
     assert any(line.startswith("300 trials") for line in r.stdout.strip().splitlines()[-2:])

@@ -12,8 +12,11 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import pytest
 
 from .conftest import open_page
+
+pytestmark = pytest.mark.slow   # a browser
 
 
 DOCS_SCREENSHOT = Path(__file__).resolve().parents[2] / "docs" / "report_html.png"

@@ -6,9 +6,12 @@ from __future__ import annotations
 import json
 
 import pandas as pd
+import pytest
 
 from .conftest import open_page
 from .test_report_html import _not_blank
+
+pytestmark = pytest.mark.slow   # a browser
 
 
 def test_sweep_page(browser, sweep):

@@ -14,6 +14,8 @@ from exodesign.optimize import pareto as P
 from exodesign.optimize.pareto import hypervolume_history
 from exodesign.optimize.views import design_views, split_path, stick_pose
 
+pytestmark = pytest.mark.fast
+
 
 @pytest.fixture(scope="module")
 def views(run):

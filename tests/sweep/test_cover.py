@@ -7,6 +7,8 @@ import pytest
 from exodesign.cover import (brute_force_cover, certificate, downward_closure, greedy_cover, is_downward_closed, reach,
                              servable)
 
+pytestmark = pytest.mark.fast
+
 
 def random_closed_table(rng, G: int, n: int, p_none: float = 0.15) -> np.ndarray:
     """F [G, n, n] obeying monotonicity: each geometry serves the sub-intervals of a few random

@@ -12,6 +12,8 @@ from exodesign.optimize.problem import Problem
 from exodesign.sizes import check_fixed_design, height_groups
 from exodesign.sweep import fixed_design_summary
 
+pytestmark = pytest.mark.fast
+
 
 @pytest.fixture(scope="module")
 def at_170(tiny_problem):

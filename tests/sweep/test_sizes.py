@@ -12,6 +12,8 @@ from exodesign.sizes import (DEFAULT_HEIGHTS_M, bin_edges, check_fixed_design, h
                              sizing_bounds, with_tendon_rule)
 from exodesign.sizing import SizingLimits, size_closed_form
 
+pytestmark = pytest.mark.fast
+
 #: (tendon rule, tendon range [m]) of the small real cases: 2, 4 and 6 sizes, and a per-subject case.
 CASES = [("standing", (0.0, 0.25)), ("shared", (0.0, 0.4)), ("shared", (0.1, 0.3)), ("per_subject", (0.05, 0.2))]
 GRID = np.round(np.arange(1.30, 2.21, 0.15), 3)          # 7 heights

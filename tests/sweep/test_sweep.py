@@ -13,6 +13,8 @@ from exodesign.errors import InputError
 from exodesign.geometry import Design
 from exodesign.sweep import height_label, parse_heights, run_sweep
 
+pytestmark = pytest.mark.fast
+
 FILES = ("sweep.csv", "sweep_pareto.csv", "fixed_design.csv", "fixed_design.yaml", "sizes_standing.csv",
          "sizes_shared.csv", "sweep.md", "sweep.html", "sweep.json")
 FIGURES = ("sweep_velocity", "sweep_contraction", "sweep_lengths", "sweep_runs", "sweep_pareto", "fixed_design",
@@ -21,6 +23,7 @@ RUN_FILES = ("run.json", "study.journal", "metadata.json", "report.md", "pareto_
              "sweep_height.json", "study.resolved.yaml")
 
 
+@pytest.mark.slow
 def test_sweep_over_three_heights_writes_every_file(sweep):
     out, lines, _ = sweep
     for f in FILES:
@@ -49,6 +52,7 @@ def test_sweep_over_three_heights_writes_every_file(sweep):
     assert any("h170" in s for s in lines)
 
 
+@pytest.mark.slow
 def test_per_height_runs_are_at_their_height(sweep):
     out, _, _ = sweep
     for h in (150, 170, 190):
@@ -58,6 +62,7 @@ def test_per_height_runs_are_at_their_height(sweep):
         assert f"{h / 100:.2f}–{h / 100:.2f}" in report         # the population table shows one height
 
 
+@pytest.mark.slow
 def test_a_heights_report_rebuilds_on_that_heights_population(sweep):
     """`exodesign report h150/` rebuilds from the storage on the 150 cm population: same trials,
     same Pareto set, every exported design reproduces, the population table shows 1.50 m."""
@@ -77,6 +82,7 @@ def test_a_heights_report_rebuilds_on_that_heights_population(sweep):
     assert "1.50–1.50" in (out / "report.md").read_text()
 
 
+@pytest.mark.slow
 def test_velocities_grow_with_height(sweep):
     """Same gait, longer limbs: the recommended design's peak velocities grow with body height."""
     table = pd.read_csv(sweep[0] / "sweep.csv")
@@ -84,6 +90,7 @@ def test_velocities_grow_with_height(sweep):
         assert np.all(np.diff(table[col]) > 0), table[col].tolist()
 
 
+@pytest.mark.slow
 def test_sweep_pareto_holds_each_heights_front(sweep):
     out = sweep[0]
     table = pd.read_csv(out / "sweep.csv")
@@ -94,6 +101,7 @@ def test_sweep_pareto_holds_each_heights_front(sweep):
         assert int(r["recommended_trial"]) in set(sub["number"])
 
 
+@pytest.mark.slow
 def test_the_fixed_design_is_the_middle_heights_recommended_one(sweep):
     out = sweep[0]
     summary = json.loads((out / "sweep.json").read_text())
@@ -110,6 +118,7 @@ def test_the_fixed_design_is_the_middle_heights_recommended_one(sweep):
     assert len(csv) == 41 and csv.loc[csv["height_cm"] > 170.5, "feasible"].eq(False).all()
 
 
+@pytest.mark.slow
 def test_a_second_run_reuses_the_height_folders(sweep, study_file, tmp_path):
     out = tmp_path / "copy"                          # the shared sweep folder stays as it is
     shutil.copytree(sweep[0], out)
@@ -122,11 +131,13 @@ def test_a_second_run_reuses_the_height_folders(sweep, study_file, tmp_path):
     assert (table["status"] == "reused").all()
 
 
+@pytest.mark.slow
 def test_a_folder_of_another_mass_rule_is_refused(sweep, study_file):
     with pytest.raises(InputError, match=r"h150: --out: holds a run of another"):
         run_sweep(study_file, "150", sweep[0], trials=30, mass="bmi", figures=False, sizes=False)
 
 
+@pytest.mark.slow
 def test_a_larger_budget_resumes(study_file, tmp_path):
     out = tmp_path / "resume"
     run_sweep(study_file, "160", out, trials=20, figures=False, sizes=False)
@@ -136,6 +147,7 @@ def test_a_larger_budget_resumes(study_file, tmp_path):
     assert json.loads((out / "h160" / "metadata.json").read_text())["n_trials"] == 30
 
 
+@pytest.mark.slow
 def test_binned_mode_skips_heights_without_subjects(study_file, tmp_path, tiny_problem):
     out = tmp_path / "binned"
     lines = []
@@ -158,6 +170,7 @@ def test_binned_mode_skips_heights_without_subjects(study_file, tmp_path, tiny_p
     assert {f: (out / "h175" / f).read_text() for f in files} == before
 
 
+@pytest.mark.slow
 def test_heights_in_metres_and_the_base_design(study_file, tmp_path):
     out = run_sweep(study_file, [1.6, 1.8], tmp_path / "m", trials=20, design="base", figures=False, sizes=False)
     summary = json.loads((out / "sweep.json").read_text())
@@ -203,6 +216,7 @@ def test_height_labels():
     assert height_label(1.5) == "h150" and height_label(1.525) == "h152.5" and height_label(1.999) == "h199.9"
 
 
+@pytest.mark.slow
 def test_two_jobs_give_the_same_runs_as_one(study_file, tmp_path):
     one = run_sweep(study_file, "155,185", tmp_path / "one", trials=20, figures=False, sizes=False)
     two = run_sweep(study_file, "155,185", tmp_path / "two", trials=20, figures=False, sizes=False, jobs=2)
@@ -211,6 +225,7 @@ def test_two_jobs_give_the_same_runs_as_one(study_file, tmp_path):
     pd.testing.assert_frame_equal(a[cols], b[cols])
 
 
+@pytest.mark.slow
 def test_a_design_file_as_the_fixed_design(sweep, study_file, tmp_path):
     path = sweep[0] / "fixed_design.yaml"
     out = run_sweep(study_file, "165,175", tmp_path / "f", trials=20, design=path, figures=False, sizes=False)

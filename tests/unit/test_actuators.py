@@ -15,6 +15,8 @@ import pytest
 from exodesign import actuators as act
 from exodesign.errors import InputError
 
+pytestmark = pytest.mark.fast
+
 ALPHAS = np.radians([15.0, 20.0, 24.9, 28.6, 35.0, 45.0])
 KS = [1.0, 1.2, 1.8]
 

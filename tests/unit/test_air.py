@@ -8,6 +8,8 @@ from exodesign.actuators import get_size
 from exodesign.air import (GAMMA, P_ATM, R_AIR, T_SUPPLY, air_mass, air_per_stride, bottle_run_time_s,
                            compressor_power_w, consumption_nl_per_min, free_air_litres, muscle_volume)
 
+pytestmark = pytest.mark.fast
+
 BAR = 1e5
 
 

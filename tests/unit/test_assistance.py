@@ -6,6 +6,8 @@ import pytest
 
 from exodesign.assistance import AssistWindow, asked_moments, table_moments, window_mask
 
+pytestmark = pytest.mark.fast
+
 
 def test_window_mask_includes_its_ends_and_wraps_through_heel_strike():
     ph = np.linspace(0, 1, 101)

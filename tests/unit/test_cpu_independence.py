@@ -18,6 +18,10 @@ import textwrap
 import numpy as np
 import pytest
 
+from exodesign import numba_cache
+
+pytestmark = pytest.mark.slow
+
 SCRIPT = textwrap.dedent("""
     import sys
     import numpy as np
@@ -64,7 +68,10 @@ def _run(tmp_path, name: str, disable: list[str]) -> dict:
 
     study = Path(__file__).parents[2] / "studies" / "default.yaml"
     env = {k: v for k, v in os.environ.items() if k != "NPY_DISABLE_CPU_FEATURES"}
+    kernels = numba_cache.cache_dir()
     env["EXODESIGN_CACHE_DIR"] = str(tmp_path / f"cache_{name}")       # process the wearers afresh
+    if kernels is not None:
+        env["NUMBA_CACHE_DIR"] = str(kernels)                           # the compiled kernels are not the question
     if disable:
         env["NPY_DISABLE_CPU_FEATURES"] = " ".join(disable)
     out = tmp_path / f"{name}.npz"

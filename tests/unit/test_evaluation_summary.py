@@ -1,10 +1,14 @@
 """The evaluation summary's ``within_limits``: both McKibben limits kept and the wearer fits."""
 from __future__ import annotations
 
+import pytest
+
 from exodesign.evaluation import evaluate_design
 from exodesign.gait import load_population
 from exodesign.presets import paper_design
 from exodesign.sizing import LIMIT_TOLERANCE
+
+pytestmark = pytest.mark.fast
 
 
 def test_a_negative_tendon_is_not_within_limits():

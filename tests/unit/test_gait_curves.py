@@ -18,6 +18,8 @@ from exodesign.gait.population import curve_reference
 from tests._curvefiles import ANKLE, HIP, KNEE, cycle_csv, offset, scaled, spike
 from tests._gaitfiles import GRF, IK, RUN_IK, cropped_ik, mean_cycle, strides_mot
 
+pytestmark = pytest.mark.fast
+
 W = dict(gait="walking", height_m=1.75)
 
 
@@ -60,6 +62,7 @@ def test_every_shipped_wearer_and_every_single_cycle_passes_with_room(name):
             assert max(max(repeat_correlations(c).values()) for c in A) < 0.0 < STRIDE_REPEAT_MIN
 
 
+@pytest.mark.slow
 def test_shipped_records_and_the_test_files_pass():
     """The shipped OpenSim records, cut every way the intake cuts them, and the files tests/_gaitfiles.py
     writes (every default wearer's mean cycle over four strides with 1° of noise, taken at its events

@@ -13,6 +13,8 @@ from exodesign.gait.datasets import load_lencioni_walking, load_opensim_example
 from exodesign.gait.opensim_io import read_opensim_table
 from exodesign.gait.series import AngleSeries
 
+pytestmark = pytest.mark.fast
+
 TAU = np.linspace(0.0, 1.0, 101)
 
 

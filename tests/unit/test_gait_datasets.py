@@ -10,6 +10,8 @@ from exodesign.gait.datasets import (data_dir, load_fukuchi_running, load_lencio
                                      load_opensim_example, load_wbds_walking)
 from exodesign.gait.validate import max_step
 
+pytestmark = pytest.mark.fast
+
 DATA = data_dir()
 MID = 50          # the closure rule leaves the mid-cycle sample unchanged
 

@@ -18,6 +18,8 @@ from exodesign.presets import paper_design
 from tests._gaitfiles import (DATA, G2392_HS_R, GRF, IK, RUN_GRF, RUN_IK, cropped_ik, renamed_grf, stance_grf,
                               strides_mot)
 
+pytestmark = pytest.mark.fast
+
 MOCO = DATA / "opensim-moco-walking"
 
 W = dict(gait="walking", height_m=1.803, mass_kg=72.6, model="gait2392")

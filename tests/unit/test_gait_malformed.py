@@ -8,6 +8,8 @@ import pytest
 from exodesign.errors import GaitDataError
 from exodesign.gait import load_gait_files
 
+pytestmark = pytest.mark.fast
+
 N = 101
 TAU = np.linspace(0.0, 1.0, N)
 T_S = 1.1 * TAU

@@ -13,6 +13,8 @@ from exodesign.gait.opensim_io import (HeaderCountWarning, read_opensim_table,
                                        write_opensim_table)
 from exodesign.gait.sagittal import coordinate_name, sagittal_angles
 
+pytestmark = pytest.mark.fast
+
 FIXTURES = Path(__file__).parent / "data"
 IK = data_dir() / "opensim-gait2392-walking" / "gait2392_subject01_walk1_ik.mot"
 GRF = data_dir() / "opensim-gait2392-walking" / "gait2392_subject01_walk1_grf.mot"

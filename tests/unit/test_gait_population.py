@@ -11,6 +11,8 @@ from exodesign.gait import (ANGLE_NAMES, GAITS, Cycles, GaitSet, Population, loa
 from exodesign.gait.csv_io import write_angle_csv
 from exodesign.gait.datasets import data_dir, load_lencioni_walking, load_opensim_example
 
+pytestmark = pytest.mark.fast
+
 DATA = data_dir()
 
 

@@ -11,6 +11,8 @@ from exodesign.gait import load_gait_files, load_population
 from exodesign.gait.population import reference_cycle
 from exodesign.gait.shape import MIN_CORRELATION, shape_correlations
 
+pytestmark = pytest.mark.fast
+
 DATA = Path(__file__).resolve().parents[2] / "exodesign" / "data" / "opensim-gait2392-walking"
 IK, GRF = DATA / "gait2392_subject01_walk1_ik.mot", DATA / "gait2392_subject01_walk1_grf.mot"
 

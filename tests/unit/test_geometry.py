@@ -16,6 +16,8 @@ from exodesign.presets import PAPER_REST_LENGTHS
 
 from ..conftest import random_design
 
+pytestmark = pytest.mark.fast
+
 
 def test_paper_preset_matches_the_paper(paper):
     assert paper.reference_height == PAPER_MEAN_HEIGHT_M

@@ -9,12 +9,14 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.fast
+
 ROOT = Path(__file__).resolve().parents[2] / "exodesign"
 
 #: Floors, lowest first: a module may import modules of its own floor or below. A name matches a
 #: module and everything under it (``gait`` matches ``gait.cycles``).
 FLOORS = (
-    ("errors", "files", "yamlio", "numerics"),
+    ("errors", "files", "yamlio", "numerics", "numba_cache"),
     ("data", "gait", "imu"),                                      # recordings in
     ("anthropometry",),
     ("geometry", "presets", "reference"),

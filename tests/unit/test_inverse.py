@@ -9,6 +9,8 @@ from exodesign.kinematics import evaluate
 
 from ..conftest import random_design
 
+pytestmark = pytest.mark.fast
+
 JOINTS = ("hip", "knee", "ankle")
 
 

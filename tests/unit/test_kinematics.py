@@ -12,6 +12,8 @@ from exodesign.reference import evaluate_reference
 
 from ..conftest import random_design
 
+pytestmark = pytest.mark.fast
+
 
 def _synthetic(rng, S=3, T=40):
     angles = rng.uniform(np.radians([-30, -5, -40]), np.radians([80, 130, 35]), (S, T, 3))

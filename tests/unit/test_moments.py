@@ -16,6 +16,8 @@ from exodesign.gait.population import reference_moments
 from exodesign.gait.opensim_io import read_opensim_table
 from exodesign.gait.population import GaitSet, load_population, rescale_gaitset
 
+pytestmark = pytest.mark.fast
+
 PCOLS = [f"p{i:03d}" for i in range(101)]
 
 

@@ -12,6 +12,8 @@ from packaging.specifiers import SpecifierSet
 
 from exodesign.optimize.optuna_private import OPTUNA_TESTED
 
+pytestmark = pytest.mark.fast
+
 tomllib = pytest.importorskip("tomllib")          # Python ≥ 3.11
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -13,6 +13,8 @@ from exodesign.pneumatics import pneumatic_table, size_arrays
 from exodesign.presets import paper_design
 from exodesign.pressures import assistance_reached, design_pressures
 
+pytestmark = pytest.mark.fast
+
 WINDOWS = [AssistWindow("ankle", "plantarflexion", 0.3, 0.40, 0.62), AssistWindow("hip", "flexion", 0.2, 0.50, 0.75)]
 
 

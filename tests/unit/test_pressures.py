@@ -7,6 +7,8 @@ import pytest
 from exodesign.actuators import get_size, mckibben_force, zero_force_contraction
 from exodesign.pressures import assistance_reached, force_per_pressure, joint_work, pair_pressures
 
+pytestmark = pytest.mark.fast
+
 BAR = 1e5
 
 

@@ -19,6 +19,8 @@ import pytest
 
 from exodesign.sizing import (DrawLengths, SizingLimits, draws_left_out, size_closed_form, size_robust)
 
+pytestmark = pytest.mark.fast
+
 B, S, D = 4, 5, 8
 TOL = 1e-9          # m: rest lengths vs the LP, and every limit of every kept scenario
 #: (design_space.tendon, robustness tendon mode): per_subject and shared tendons stay as set nominally

@@ -10,6 +10,8 @@ from exodesign.kinematics import DesignBatch, peaks, prepare_gait
 from exodesign.presets import paper_design
 from exodesign.robustness import FitDraws, displace, draw_fit_errors, fit_shares, point_map
 
+pytestmark = pytest.mark.fast
+
 QUADRICEPS = 3
 
 

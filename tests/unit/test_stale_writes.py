@@ -5,7 +5,11 @@ import os
 import subprocess
 import sys
 
+import pytest
+
 from exodesign.files import remove_stale, temp_path
+
+pytestmark = pytest.mark.fast
 
 
 def dead_pid() -> int:

@@ -8,6 +8,8 @@ import pytest
 
 from exodesign.study import load_study, study_json_schema
 
+pytestmark = pytest.mark.fast
+
 STUDIES = sorted((Path(__file__).parents[2] / "studies").glob("*.yaml"))
 
 

@@ -13,6 +13,8 @@ from exodesign.tolerance import fit_tolerances, tolerance_markdown
 
 from ..conftest import random_design
 
+pytestmark = pytest.mark.fast
+
 WALK = ["wbds-walk-s01", "wbds-walk-s11", "wbds-walk-s31"]
 RUN = ["fukuchi-run-g01s01", "fukuchi-run-g01s21", "fukuchi-run-g02s19"]
 QUAD = 3

@@ -8,6 +8,8 @@ from scipy.integrate import solve_ivp
 from exodesign.air import GAMMA, P_ATM, R_AIR, RHO_N, T_SUPPLY
 from exodesign.valves import C_UNIT, conductance_needed, exhaust_time, fill_time, flow_factor, mass_flow
 
+pytestmark = pytest.mark.fast
+
 BAR = 1e5
 
 
