@@ -289,7 +289,8 @@ def result_margin_table(result: EvaluationResult, limits: dict) -> pd.DataFrame:
     for g, kc, ks, lt, sid in parts:
         rows += _margin_rows(kc, ks, lt, sid, kmax, smax, g)
     if len(parts) > 1:
-        rows += _margin_rows(*(np.concatenate([q[i] for q in parts]) for i in range(1, 5)), kmax, smax, "all")
+        kc, ks, lt, sid = (np.concatenate([q[i] for q in parts]) for i in range(1, 5))
+        rows += _margin_rows(kc, ks, lt, sid, kmax, smax, "all")
     return pd.DataFrame(rows, columns=list(MARGIN_COLUMNS))
 
 
