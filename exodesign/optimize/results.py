@@ -441,10 +441,12 @@ def figure_gaitsets(problem) -> dict:
 
 class InThread:
     """``fn(*args)`` run in a thread of its own from now on (a daemon: an interrupted run does not
-    wait for it); :meth:`result` waits for it and returns its value, or raises what it raised."""
+    wait for it); :meth:`result` waits for it and returns its value, or raises what it raised.
+    With ``threaded`` False it runs here and now, in the caller's thread."""
 
-    def __init__(self, fn, *args):
+    def __init__(self, fn, *args, threaded: bool = True):
         self._out: dict = {}
+        self.threaded = threaded
 
         def run():
             try:
@@ -452,14 +454,32 @@ class InThread:
             except BaseException as e:  # noqa: BLE001 — handed to the caller by result()
                 self._out["error"] = e
 
-        self._thread = threading.Thread(target=run, name=f"exodesign-{getattr(fn, '__name__', 'work')}", daemon=True)
-        self._thread.start()
+        self._thread = None
+        if threaded:
+            self._thread = threading.Thread(target=run, name=f"exodesign-{getattr(fn, '__name__', 'work')}",
+                                            daemon=True)
+            self._thread.start()
+        else:
+            run()
 
     def result(self):
-        self._thread.join()
+        if self._thread is not None:
+            self._thread.join()
         if "error" in self._out:
             raise self._out["error"]
         return self._out["value"]
+
+
+def kernels_take_two_threads() -> bool:
+    """numba's threading layer takes parallel kernels launched from two threads at once (``omp``,
+    ``tbb``; not ``workqueue``, which aborts the process)."""
+    try:
+        import numba
+
+        numba.get_num_threads()                      # starts the threading layer
+        return numba.threading_layer() in ("omp", "tbb")
+    except Exception:  # noqa: BLE001 — no numba, or no threading layer: say no
+        return False
 
 
 @contextmanager
@@ -531,12 +551,13 @@ def analyse_run(study, problem, optuna_study, figures: bool = True) -> RunAnalys
 
     # polishing with scipy (optional): in a thread of its own from here on, while this one writes the
     # design files, checks them and computes the size chart's table of the unpolished candidates
+    # (one after the other where numba's threading layer cannot take kernels from two threads)
     both = sets["both"]
     polishing = None
     if study.optimizer.polish != "none" and both.knee is not None:
         todo = [both.knee_trial] if study.optimizer.polish == "recommended" else [int(n) for n in both.trials["number"]]
         polishing = InThread(_polish_all, problem, [(n, X[row_of[n]], None if SI is None else SI[row_of[n]]) for n in todo],
-                             study.optimizer.polish_evaluations)
+                             study.optimizer.polish_evaluations, threaded=kernels_take_two_threads())
 
     # the exported designs, each as its file gives it back, and their reproduction check
     designs: dict = {}
@@ -592,7 +613,7 @@ def analyse_run(study, problem, optuna_study, figures: bool = True) -> RunAnalys
         numbers = [int(n) for n in both.trials["number"]]
         order = [numbers[k] for k in np.argsort(dist, kind="stable")][:MAX_CHART_CANDIDATES]
     known = None
-    if polishing is not None and order:
+    if polishing is not None and polishing.threaded and order:
         from ..sizes import chart_rows
         from .polish import one_thread
 

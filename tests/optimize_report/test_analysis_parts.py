@@ -72,6 +72,22 @@ def test_design_files_from_the_evaluation_made_are_those_evaluated_again(analyse
         assert problem.design(a.X, a.SI, index=i, name="d", evaluation=a.ev) == again
 
 
+def test_one_thread_after_the_other_where_kernels_take_one_thread(analysed, monkeypatch):
+    """Where numba's threading layer cannot take kernels from two threads, the polish runs first,
+    in this thread: the same analysis."""
+    from exodesign.optimize import results
+
+    study, problem, a, _ = analysed
+    monkeypatch.setattr(results, "kernels_take_two_threads", lambda: False)
+    ostudy, _ = fill(problem, 120, seed=1, name="tiny_polished_again")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        b = analyse_run(study, problem, ostudy, figures=False)
+    assert b.polished == a.polished and b.polished_designs == a.polished_designs
+    assert np.array_equal(b.chart.raw, a.chart.raw) and b.chart.table().equals(a.chart.table())
+    assert b.designs == a.designs and b.answer.design == a.answer.design
+
+
 def test_the_number_of_threads_is_given_back(analysed):
     *_, threads = analysed
     assert numba.get_num_threads() == threads

@@ -13,6 +13,8 @@ from exodesign.study import study_from_dict
 
 from .conftest import STUDY
 
+pytestmark = pytest.mark.fast
+
 ROBUST = {**STUDY, "name": "tiny-sweep-robust",
           "robustness": {"draws": 8, "attachment_mm": 5.0, "pelvic_tilt_deg": 2.0, "segment_scale_sd": 0.02,
                          "share": 0.75}}
