@@ -18,12 +18,19 @@ folder, :func:`exodesign.gait.population.population_cache_dir`, plus ``numba``).
 (``__pycache__``). Each kernel keeps its :data:`KEEP` most recently used versions; deleting the
 folder is always safe. When numba's caching internals are not as expected, :func:`njit` is plain
 ``numba.njit(cache=True)``.
+
+Processes that start together on an empty cache (the workers of one run, test processes) compile
+each kernel once: a process that finds no entry takes the kernel version's lock file
+(``<folder>.lock``, ``flock``) before it compiles and keeps it until the entry is saved; another
+process wanting the same kernel waits for that lock (at most :data:`COMPILE_WAIT_S`, then compiles
+itself) and loads the entry.
 """
 from __future__ import annotations
 
 import functools
 import hashlib
 import os
+import time
 import pickle
 import shutil
 import sys
@@ -39,6 +46,8 @@ __all__ = ["njit", "cache_dir", "code_key", "kernel_array", "KEEP", "CACHE_ENV"]
 CACHE_ENV = "EXODESIGN_CACHE_DIR"
 #: Versions (code keys) of one kernel kept in the cache folder, most recently used first.
 KEEP = 8
+#: Longest wait [s] for another process's compilation of the same kernel before compiling it too.
+COMPILE_WAIT_S = 600.0
 #: Version of the key's recipe: a change of what :func:`code_key` hashes changes it.
 _RECIPE = "exodesign-numba-cache/1"
 
@@ -202,8 +211,41 @@ def _touch_or_prune(folder: Path, existed: bool) -> None:
         others.sort(key=lambda p: p.stat().st_mtime, reverse=True)
         for p in others[KEEP - 1:]:
             shutil.rmtree(p, ignore_errors=True)
+            Path(f"{p}.lock").unlink(missing_ok=True)
     except OSError:
         pass
+
+
+def _compile_lock(path: Path, wait_s: float | None = None) -> int | None:
+    """An exclusive ``flock`` on ``path`` (made if missing), waited for at most ``wait_s`` [s]
+    (default :data:`COMPILE_WAIT_S`); its file descriptor, or None (no lock: not possible here, or
+    the wait ran out)."""
+    try:
+        import fcntl
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    except (ImportError, OSError):
+        return None
+    end = time.monotonic() + (COMPILE_WAIT_S if wait_s is None else wait_s)
+    while True:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            return fd
+        except BlockingIOError:
+            if time.monotonic() >= end:
+                break
+            time.sleep(0.05)
+        except OSError:
+            break
+    os.close(fd)
+    return None
+
+
+def _release(fd: int | None) -> None:
+    if fd is not None:
+        try:
+            os.close(fd)              # closing the descriptor drops its flock
+        except OSError:
+            pass
 
 
 def _make_cache_class(caching, root: Path, key: str):
@@ -248,20 +290,37 @@ def _make_cache_class(caching, root: Path, key: str):
         _locator_classes = [ContentLocator, *caching.CompileResultCacheImpl._locator_classes]
 
     class ContentCache(caching.FunctionCache):
-        """numba's function cache; an entry it cannot read or write is compiled instead."""
+        """numba's function cache; an entry it cannot read or write is compiled instead; a miss
+        compiles under the version's lock file, so that one process compiles it and the others load it."""
         _impl_class = Impl
 
-        def load_overload(self, sig, target_context):
+        def _load(self, sig, target_context):
             try:
                 return super().load_overload(sig, target_context)
             except (OSError, EOFError, ValueError, pickle.UnpicklingError):
                 return None
+
+        def load_overload(self, sig, target_context):
+            data = self._load(sig, target_context)
+            if data is not None or not isinstance(self._impl.locator, ContentLocator):
+                return data
+            held = self.__dict__.setdefault("_compiling", {})
+            if str(sig) not in held:
+                lock = _compile_lock(Path(self._impl.locator.get_cache_path() + ".lock"))
+                data = self._load(sig, target_context)         # saved while this process waited
+                if data is not None:
+                    _release(lock)
+                    return data
+                held[str(sig)] = lock                          # released once the entry is saved
+            return None
 
         def save_overload(self, sig, data):
             try:
                 super().save_overload(sig, data)
             except OSError:
                 pass
+            finally:
+                _release(self.__dict__.get("_compiling", {}).pop(str(sig), None))
 
     return ContentCache
 

@@ -64,7 +64,7 @@ def test_nothing_feasible_exits_3_with_a_least_infeasible_report(tmp_path):
     path = tmp_path / "impossible.yaml"
     path.write_text(yaml.safe_dump(study))
     out = tmp_path / "run"
-    r = run_cli("optimize", path, "--out", out, "--quiet")
+    r = run_cli("optimize", path, "--out", out, "--quiet", "--no-figures")   # its figures: tests/optimize_report
     assert r.returncode == 3, r.stderr
     report = (out / "report.md").read_text().lower()
     assert "least-infeasible" in report or "least infeasible" in report

@@ -178,7 +178,7 @@ def test_resume_of_a_run_stopped_before_it_stored_anything_starts_it(tmp_path):
     run.mkdir()
     write_resolved_study(run, study, STUDY)
     assert started_but_empty(run, study.name) and not started_but_empty(run, "other")
-    r = run_cli("optimize", STUDY, "--out", run, "--trials", "20", "--quiet", "--resume")
+    r = run_cli("optimize", STUDY, "--out", run, "--trials", "20", "--quiet", "--resume", "--no-figures")
     assert r.returncode in (0, 3), r.stderr
     assert "stopped before it stored anything; starting it" in r.stderr
     assert (run / "run.json").is_file() and not started_but_empty(run, study.name)

@@ -92,7 +92,7 @@ def test_report_while_the_run_folder_is_locked_is_refused_then_works(run, tmp_pa
         assert_one_line_error(r, str(run_dir), "still searching", f"process {os.getpid()}",
                               f"on host {socket.gethostname()}", f"exodesign report {run_dir}", "when the run ends")
         assert snapshot(run_dir) == before                  # report.md and everything else untouched
-    r = run_cli("report", run_dir)
+    r = run_cli("report", run_dir, "--no-figures")
     assert r.returncode in (0, 3), r.stderr
     assert f"wrote the report of {run_dir}" in r.stdout
 

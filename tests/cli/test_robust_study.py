@@ -93,7 +93,7 @@ def test_seed_override_moves_the_fit_draws_with_it_and_the_report_agrees(tmp_pat
     cols = [c for c in searched if c.startswith(("robust.", "sizing.", "walking_velocity", "volume"))]
     pd.testing.assert_frame_equal(searched[cols], pd.read_parquet(ref / "trials.parquet")[cols])
     before = json.loads((out / "metadata.json").read_text())["verdict"]
-    r = run_cli("report", out)
+    r = run_cli("report", out, "--no-figures")
     assert r.returncode in (0, 3), r.stderr
     after = json.loads((out / "metadata.json").read_text())["verdict"]      # re-evaluated on the rebuilt draws
     assert before is not None and after["fit_draws"] == before["fit_draws"]

@@ -186,7 +186,7 @@ def test_resume_with_another_seed_reports_the_runs_seed(tmp_path):
         meta = json.loads((run / "metadata.json").read_text())
         assert meta["seed"] == 3 and meta["session_seed"] == 99
         assert yaml.safe_load((run / "study.resolved.yaml").read_text().split("\n", 1)[1])["optimizer"]["seed"] == 3
-        r = run_cli("report", run, cwd=tmp_path)
+        r = run_cli("report", run, "--no-figures", cwd=tmp_path)
         assert r.returncode in (0, 3), r.stderr
 
 

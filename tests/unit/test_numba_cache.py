@@ -189,7 +189,8 @@ def test_two_copies_of_the_code_share_one_cache_entry(tmp_path):
     assert (first["misses"], first["hits"]) == (1, 0)
     assert (second["misses"], second["hits"]) == (0, 1)         # loaded, not compiled
     assert first["path"] == second["path"] and first["y"] == second["y"] == 13.0
-    assert [p.name for p in (cache / "numba").iterdir()] == [Path(first["path"]).name]
+    assert sorted(p.name for p in (cache / "numba").iterdir()) == [Path(first["path"]).name,
+                                                                   Path(first["path"]).name + ".lock"]
     assert sorted(p.suffix for p in Path(first["path"]).iterdir()) == [".nbc", ".nbi"]
     assert not list((tmp_path / "two").rglob("*.nb[ic]"))          # nothing beside the second copy
     # an edited line is compiled again, into its own folder
@@ -198,3 +199,52 @@ def test_two_copies_of_the_code_share_one_cache_entry(tmp_path):
     # another CPU target: compiled for it, not handed the host's code
     other = _run(tmp_path / "two", cache, NUMBA_CPU_NAME="generic")
     assert (other["misses"], other["hits"], other["y"]) == (1, 0, 13.0) and other["path"] != first["path"]
+
+
+BARRIER = textwrap.dedent("""
+    import json, os, sys, time
+    sys.path.insert(0, sys.argv[1])
+    import numpy as np
+    import kmod
+    gate, n = sys.argv[2], int(sys.argv[3])
+    open(os.path.join(gate, str(os.getpid())), "w").close()
+    while len(os.listdir(gate)) < n:          # every process imported: they ask for the kernel together
+        time.sleep(0.005)
+    y = kmod.kernel(np.float64(2.0))
+    st = kmod.kernel.stats
+    print(json.dumps({"y": float(y), "hits": sum(st.cache_hits.values()), "misses": sum(st.cache_misses.values())}))
+""")
+
+
+@pytest.mark.slow            # four fresh interpreters
+def test_processes_starting_together_compile_a_kernel_once(tmp_path):
+    """Four processes ask for the same uncompiled kernel at the same moment: one compiles it, the
+    other three wait for its lock and load what it saved."""
+    folder, cache, gate = _write(tmp_path / "code"), tmp_path / "cache", tmp_path / "gate"
+    gate.mkdir()
+    e = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_")}
+    e.update(EXODESIGN_CACHE_DIR=str(cache), PYTHONPATH=str(Path(numba_cache.__file__).parents[1]))
+    procs = [subprocess.Popen([sys.executable, "-c", BARRIER, str(folder), str(gate), "4"], env=e,
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for _ in range(4)]
+    outs = []
+    for p in procs:
+        out, err = p.communicate(timeout=300)
+        assert p.returncode == 0, err
+        outs.append(json.loads(out.strip().splitlines()[-1]))
+    assert [o["y"] for o in outs] == [13.0] * 4
+    assert sorted((o["misses"], o["hits"]) for o in outs) == [(0, 1), (0, 1), (0, 1), (1, 0)], outs
+
+
+def test_the_compile_lock_is_exclusive_and_its_wait_bounded(tmp_path):
+    path = tmp_path / "k.lock"
+    held = numba_cache._compile_lock(path)
+    assert held is not None
+    import time
+    t = time.monotonic()
+    assert numba_cache._compile_lock(path, wait_s=0.3) is None          # another holder: given up after the wait
+    assert 0.3 <= time.monotonic() - t < 5.0
+    numba_cache._release(held)
+    again = numba_cache._compile_lock(path, wait_s=0.3)
+    assert again is not None
+    numba_cache._release(again)
+    assert numba_cache._compile_lock(tmp_path / "missing" / "k.lock") is None   # cannot be made: no lock
