@@ -86,7 +86,7 @@ def report_run(run_dir, study, problem, optuna_study, *, study_path=None, make_f
     t0 = time.perf_counter()
     analysis = analyse_run(study, problem, optuna_study, figures=make_figures, progress=phases)
     if make_figures:                             # what report.html shows (computed, no files)
-        phases.begin("report.html views", detail="front, curves and stick figures of every Pareto design")
+        phases.begin("report.html views", detail="front, curves and stick figures of the Pareto designs (at most 40)")
         analysis = replace(analysis, views=run_views(analysis))
     t_analysis = time.perf_counter() - t0
     phases.begin("writing", detail="designs, tables" + (", figures, report.html" if make_figures else "")

@@ -198,7 +198,8 @@ def _sizes_default() -> dict[str, list[Literal["10mm", "20mm", "40mm"]]]:
 #: The shortest tendon l* [m] a build can have: the two end fittings between a McKibben muscle's
 #: ends and its attachment points, 25 mm each (a press-fitted end cap with its connection thread;
 #: public estimates 22–28 mm per end, 22.75 mm for a 20 mm muscle: docs/optimize.md, Tendons).
-#: ``design_space.tendon_length_m: [0.05, …]`` asks for it; the default allows any tendon ≥ 0.
+#: The default lower bound of ``design_space.tendon_length_m``; a muscle attached directly (no end
+#: fittings between it and its attachment points) is ``[0.0, …]``.
 MIN_TENDON_M = 0.05
 
 
@@ -221,10 +222,10 @@ class DesignSpace(_Strict):
                     "(the general reference path; about 10 ms per muscle and design)")
     rest_length_m: tuple[float, float] = (0.05, 0.60)
     tendon_length_m: tuple[float, float] = Field(
-        default=(0.0, 0.40),
+        default=(MIN_TENDON_M, 0.40),
         description="bounds on every wearer's tendon l* [m] (all that lies between the muscle's ends and its "
-                    "attachment points); two McKibben end fittings are 0.05 m (docs/optimize.md, Tendons): "
-                    "a study for a build sets [0.05, …]; the default 0 allows a muscle attached directly")
+                    "attachment points); the default lower bound is two McKibben end fittings, 0.05 m "
+                    "(docs/optimize.md, Tendons); 0 allows a muscle attached directly")
     sizes: dict[str, list[Literal["10mm", "20mm", "40mm"]]] = Field(
         default_factory=_sizes_default,
         description="catalogue sizes each muscle may take ('all' or muscle names); more than one is searched")

@@ -25,7 +25,7 @@ design_space:
   min_abs_offset_m: 0.02
   tendon: standing
   rest_length_m: [0.05, 0.60]
-  tendon_length_m: [0.0, 0.40]
+  tendon_length_m: [0.05, 0.40]   # two end fittings (docs/optimize.md, Tendons)
   sizes: {all: [20mm]}
 limits:
   min_moment_arm_m: 0.002

@@ -29,7 +29,7 @@ design_space:
   - 0.05
   - 0.6
   tendon_length_m:
-  - 0.0
+  - 0.05
   - 0.4
   sizes:
     all:

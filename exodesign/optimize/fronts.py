@@ -256,7 +256,13 @@ class Convergence:
     def sentence(self) -> str:
         """One line for the report."""
         if self.share is not None:
-            verdict = "converged" if self.converged else "not converged: raise `optimizer.trials`"
+            if self.converged:
+                verdict = "converged"
+            elif self.growth is not None and self.growth < SETTLED:
+                verdict = (f"not converged, and it grew {100 * self.growth:.2f} % over the last {self.window} "
+                           "generations: a local front; try other seeds (`--seed N`) before more trials")
+            else:
+                verdict = "not converged: raise `optimizer.trials`"
             return (f"{100 * self.share:.1f} % of the reference front's hypervolume ({verdict})")
         if self.growth is None:
             return f"fewer than {self.window + 1} generations: convergence not judged (no reference front)"

@@ -295,6 +295,31 @@ class ParetoSet:
         return len(self.trials)
 
 
+def spread_subset(F, n: int, first=()) -> np.ndarray:
+    """Rows of ``F`` [N, k] (a front, stored form) spread over it: ``first`` (row indices kept
+    first), each objective's best row, then farthest-point sampling in objectives scaled to [0, 1]
+    over the front (the row farthest from those taken; ties to the lower row) until ``n`` rows.
+    Returns the sorted row indices [min(n, N)]; all of them when N ≤ n."""
+    F = np.asarray(F, dtype=np.float64)
+    N = len(F)
+    if N <= n:
+        return np.arange(N)
+    lo, hi = F.min(axis=0), F.max(axis=0)
+    Z = (F - lo) / np.where(hi > lo, hi - lo, 1.0)
+    taken: list[int] = []
+    for r in [*first, *np.argmin(F, axis=0)]:
+        if 0 <= int(r) < N and int(r) not in taken and len(taken) < n:
+            taken.append(int(r))
+    d = np.full(N, np.inf)
+    for r in taken:
+        d = np.minimum(d, np.linalg.norm(Z - Z[r], axis=1))
+    while len(taken) < n:
+        r = int(np.argmax(d))
+        taken.append(r)
+        d = np.minimum(d, np.linalg.norm(Z - Z[r], axis=1))
+    return np.sort(np.asarray(taken, dtype=int))
+
+
 def pareto_sets(table: pd.DataFrame, objective_names) -> dict:
     """Feasible Pareto sets of a trials table: set name → ParetoSet (see ``set_objectives``)."""
     out = {}

@@ -27,6 +27,9 @@ N_FRAMES = 50
 BAND_PERCENTILES = (10.0, 90.0)
 #: Designs evaluated at once for the curves (bounds the memory of [B, S, T, 6] arrays).
 CHUNK = 8
+#: Most Pareto designs whose views a run's page embeds (a larger set: :func:`pareto.spread_subset`,
+#: its knee and the recommended design's trial first); every design keeps its file in ``designs/``.
+MAX_VIEWS = 40
 
 
 # ---- the stick figure's geometry ------------------------------------------------------------------
@@ -200,6 +203,7 @@ def design_views(problem, designs: dict, *, height_ranges: dict | None = None, s
             frames = [stick_pose(d, height, q[f], tendons) for f in range(len(fp))]
             stick[g] = {name: [fr[name] for fr in frames] for name in frames[0]}
             stick[g]["length_change"] = frame_eps[g][b]
+            stick[g]["tendon_length_m"] = np.asarray(tendons, dtype=np.float64)
         rng = ranges.get(key)
         fit_b: dict = {}
         counts: dict = {"searched": [0, 0], "held_out": [0, 0], "outside_range": 0, "other_sizes": 0, "no_size": 0}
@@ -233,16 +237,24 @@ def design_views(problem, designs: dict, *, height_ranges: dict | None = None, s
 
 
 # ---- convergence ----------------------------------------------------------------------------------
-def run_views(analysis) -> dict:
+def run_views(analysis, max_views: int = MAX_VIEWS) -> dict:
     """The views of a run (:class:`results.RunAnalysis`): :func:`design_views` of the ``both`` Pareto
-    set (keys: trial numbers) and of the recommended design (key ``"recommended"``, its size's
-    height range), or of the least-infeasible trials when nothing is feasible; plus ``set`` (which
-    designs), ``recommended_trial`` and ``hypervolume_history`` {set name: :func:`pareto.hypervolume_history`
+    set (keys: trial numbers; at most ``max_views`` of them, spread over the front by
+    :func:`pareto.spread_subset` with its knee and the recommended design's trial first) and of the
+    recommended design (key ``"recommended"``, its size's height range), or of the least-infeasible
+    trials when nothing is feasible; plus ``set`` (which designs), ``n_set`` (how many it has),
+    ``recommended_trial`` and ``hypervolume_history`` {set name: :func:`pareto.hypervolume_history`
     over the set's objectives}."""
     a = analysis
     both = a.sets["both"]
     set_name = "both" if len(both) else "least_infeasible"
     rows = both.trials if len(both) else a.least
+    n_set = len(rows)
+    if len(both) and len(rows) > max_views:
+        numbers = rows["number"].to_numpy(dtype=int)
+        first = [int(np.flatnonzero(numbers == t)[0]) for t in (both.knee_trial,
+                 None if a.recommended is None else int(a.recommended["trial"])) if t is not None and t in numbers]
+        rows = rows.iloc[P.spread_subset(both.F, max_views, first)]
     designs: dict = {int(n): a.designs[(set_name, int(n))] for n in rows["number"]}
     ranges = {}
     if a.answer is not None:
@@ -252,6 +264,7 @@ def run_views(analysis) -> dict:
     v = design_views(a.problem, designs, height_ranges=ranges,
                      size_ranges=None if a.chart is None else [z.height_range_m for z in a.chart.sizes])
     v["set"] = set_name
+    v["n_set"] = n_set
     v["recommended_trial"] = None if a.recommended is None else int(a.recommended["trial"])
     v["hypervolume_history"] = {name: P.hypervolume_history(a.table, s.objectives) for name, s in a.sets.items()}
     return v

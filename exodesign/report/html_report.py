@@ -117,11 +117,13 @@ def _margins_html(view) -> str:
 def _page_design(run_dir: Path, key, view, views, trial: int, label: str, kind: str, objectives: list) -> dict:
     st = {}
     for g, s in view["stick"].items():
-        st[g] = {n: _mm(s[n]) for n in ("hip", "knee", "ankle", "heel", "toe", "pelvis")}
-        for n in ("points", "muscle", "tendon"):
-            st[g][n] = rounded_parts([[1000.0 * np.asarray(part, dtype=np.float64) for part in frame]
-                                      for frame in s[n]], 1)
-        st[g]["eps"] = _r(100.0 * np.asarray(s["length_change"]), 2)
+        # the leg's joints are the page's (``legs``: the same wearer and cycle for every design); the
+        # page splits each path into muscle and tendon as views.split_path does
+        st[g] = {"pelvis": _mm(s["pelvis"]),
+                 "points": rounded_parts([[1000.0 * np.asarray(part, dtype=np.float64) for part in frame]
+                                          for frame in s["points"]], 1),
+                 "tendon_mm": _r(1000.0 * np.asarray(s["tendon_length_m"], dtype=np.float64), 1),
+                 "eps": _r(100.0 * np.asarray(s["length_change"]), 2)}
     curves = {}
     for g, c in view["curves"].items():
         curves[g] = {"n": int(c["n_subjects"]),
@@ -144,15 +146,31 @@ def _page_design(run_dir: Path, key, view, views, trial: int, label: str, kind: 
     }
 
 
-def _stick_bounds(designs: dict) -> list:
-    """[xmin, xmax, zmin, zmax] mm over every frame of every design shown."""
+#: The leg's points of the stick figures, the same for every design (the wearer and cycle are the page's).
+LEG_POINTS = ("hip", "knee", "ankle", "heel", "toe")
+
+
+def _legs(views) -> dict:
+    """{gait: {joint: [F, 2] mm}} of the stick figures' leg, one for every design; checked equal."""
+    legs: dict = {}
+    for view in views["designs"].values():
+        for g, s in view["stick"].items():
+            mine = {n: _mm(s[n]) for n in LEG_POINTS}
+            if legs.setdefault(g, mine) != mine:
+                raise ValueError(f"the stick figures' leg differs between designs ({g})")
+    return legs
+
+
+def _stick_bounds(designs: dict, legs: dict) -> list:
+    """[xmin, xmax, zmin, zmax] mm over every frame of the leg and of every design shown."""
     xs, zs = [], []
+    for leg in legs.values():
+        for n in LEG_POINTS:
+            a = np.asarray(leg[n], float)
+            xs.append(a[:, 0])
+            zs.append(a[:, 1])
     for d in designs.values():
         for s in d["stick"].values():
-            for n in ("hip", "knee", "ankle", "heel", "toe"):
-                a = np.asarray(s[n], float)
-                xs.append(a[:, 0])
-                zs.append(a[:, 1])
             for frame in s["points"]:
                 for part in frame:
                     a = np.asarray(part, float)
@@ -374,6 +392,7 @@ def page_data(run_dir, analysis, views) -> tuple[dict, dict, str]:
     built = a.verdict["built"] if a.verdict is not None else None
     knee = a.sets["both"].knee_trial
     tab = table.set_index("number")
+    legs = _legs(views)
     designs, order = {}, []
     for key, view in views["designs"].items():
         if key == "recommended":
@@ -417,9 +436,19 @@ def page_data(run_dir, analysis, views) -> tuple[dict, dict, str]:
         "phase": {g: _r(100 * np.asarray(v), 1) for g, v in views["phase"].items()},
         "angles_deg": {g: _r(np.degrees(np.asarray(v)), 1) for g, v in views["angles"].items()},
         "designs": designs, "order": order, "initial": order[0] if order else None,
-        "stick_bounds": _stick_bounds(designs),
+        "legs": legs, "stick_bounds": _stick_bounds(designs, legs),
     }
     return data, figures, _pareto_table_html(a, designs, order) if order else "<p>No design to show.</p>"
+
+
+def _embedded_html(views, shown: int) -> str:
+    """The sentence saying which Pareto designs' views the page embeds, when not all."""
+    n = int(views.get("n_set", shown))
+    if views.get("set", "both") != "both" or n <= shown:
+        return ""
+    return (f"<p class='note' id='embedded'>The page embeds the curves, stick figures and fit of {shown} of the {n} "
+            "Pareto designs, spread over the front (its knee and the recommended design's trial among them); "
+            "every design's file is in <code>designs/</code> (<code>both_&lt;trial&gt;.yaml</code>).</p>")
 
 
 def render_report_html(run_dir, analysis, views) -> str:
@@ -433,9 +462,10 @@ def render_report_html(run_dir, analysis, views) -> str:
 <p class='note'>Click a design (a Pareto point or a table row) to select it; shift-click adds it side by side
 (up to three). Objectives in display units; length change ε in % of rest length (&gt; 0 stretch), margins in
 percentage points, lengths in mm, heights in cm, angles in degrees.</p></header>
-<section id='front'><h2>The front</h2>
+<section id='front'><h2>The front</h2>{_embedded_html(views, len(data["designs"]) - ("recommended" in data["designs"]))}
 <label><input type='checkbox' id='show-others' checked> show dominated and infeasible trials (faded; the legend
 hides each group)</label>
+<p id='no-views' class='note' role='status'></p>
 <div class='grid fronts'>{fronts}</div>
 <div class='plot' id='front-3d'></div></section>
 <section id='parallel'><h2>Parallel coordinates</h2><p class='note'>Objectives and design variables of
@@ -506,6 +536,10 @@ _JS = r"""
     gd.on('plotly_click', ev => {
       const p = ev.points && ev.points[0];
       if (p && p.customdata != null) select(String(p.customdata), shift || (ev.event && ev.event.shiftKey));
+      const said = document.getElementById('no-views');
+      said.textContent = p && p.customdata != null && !(String(p.customdata) in D.designs)
+        ? 'trial ' + p.customdata + ': its views are not embedded (see above); its file: designs/both_' + p.customdata + '.yaml'
+        : '';
     });
   }
   FIG.fronts.forEach((f, i) => front(document.getElementById('front-' + i), f));
@@ -631,6 +665,19 @@ _JS = r"""
   }
 
   // ---- the stick figures: one clock for every column
+  // a path [n][2] split into the muscle (from the origin) and the tendon (its last t mm), as
+  // exodesign.optimize.views.split_path
+  function splitPath(xy, t) {
+    const cum = [0];
+    for (let i = 1; i < xy.length; i++) cum.push(cum[i - 1] + Math.hypot(xy[i][0] - xy[i - 1][0], xy[i][1] - xy[i - 1][1]));
+    const cut = Math.max(cum[cum.length - 1] - Math.max(t, 0), 0);
+    let k = 0;
+    while (k + 1 < cum.length && cum[k + 1] <= cut) k++;
+    k = Math.min(k, xy.length - 2);
+    const f = cum[k + 1] > cum[k] ? (cut - cum[k]) / (cum[k + 1] - cum[k]) : 0;
+    const p = [xy[k][0] + f * (xy[k + 1][0] - xy[k][0]), xy[k][1] + f * (xy[k + 1][1] - xy[k][1])];
+    return [xy.slice(0, k + 1).concat([p]), [p].concat(xy.slice(k + 1))];
+  }
   function color(eps, kmax, smax) {
     const r = Math.min(eps < 0 ? -eps / kmax : eps / smax, 1);
     const a = [44, 160, 44], b = [230, 199, 0], c = [214, 39, 40];
@@ -648,17 +695,19 @@ _JS = r"""
         pts.forEach((p, i) => i ? ctx.lineTo(X(p), Z(p)) : ctx.moveTo(X(p), Z(p))); ctx.stroke(); };
       const dot = (p, r, fill, stroke) => { ctx.beginPath(); ctx.arc(X(p), Z(p), r, 0, 7); ctx.fillStyle = fill;
         ctx.fill(); if (stroke) { ctx.strokeStyle = stroke; ctx.lineWidth = 1; ctx.stroke(); } };
+      const L = D.legs[gait];
       ctx.clearRect(0, 0, W, H); ctx.lineCap = 'round';
-      line([s.pelvis[frame][0], s.hip[frame], s.pelvis[frame][1]], 3, '#777');
-      line([s.hip[frame], s.knee[frame], s.ankle[frame]], 6, '#333');
-      line([s.ankle[frame], s.heel[frame], s.toe[frame], s.ankle[frame]], 3, '#333');
+      line([s.pelvis[frame][0], L.hip[frame], s.pelvis[frame][1]], 3, '#777');
+      line([L.hip[frame], L.knee[frame], L.ankle[frame]], 6, '#333');
+      line([L.ankle[frame], L.heel[frame], L.toe[frame], L.ankle[frame]], 3, '#333');
       const eps = s.eps[frame];
       for (let m = 0; m < 6; m++) {
-        line(s.muscle[frame][m], 6, color(eps[m], v.limits.contraction[m], v.limits.stretch[m]));
-        line(s.tendon[frame][m], 1.2, '#222');
+        const [mu, te] = splitPath(s.points[frame][m], s.tendon_mm[m]);
+        line(mu, 6, color(eps[m], v.limits.contraction[m], v.limits.stretch[m]));
+        line(te, 1.2, '#222');
         s.points[frame][m].forEach(p => dot(p, 2.5, D.muscle_colors[m]));
       }
-      [s.hip, s.knee, s.ankle].forEach(j => dot(j[frame], 4.5, '#fff', '#333'));
+      [L.hip, L.knee, L.ankle].forEach(j => dot(j[frame], 4.5, '#fff', '#333'));
       ctx.fillStyle = '#333'; ctx.font = '13px sans-serif';
       const a = D.angles_deg[gait][frame];
       ctx.fillText(gait + ' ' + D.frame_phase[gait][frame].toFixed(0) + ' % — hip ' + a[0].toFixed(0) + '°, knee ' +
