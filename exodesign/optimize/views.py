@@ -201,9 +201,10 @@ def design_views(problem, designs: dict, *, height_ranges: dict | None = None, s
         stick = {}
         for g, (fp, q, _) in cycles.items():
             frames = [stick_pose(d, height, q[f], tendons) for f in range(len(fp))]
-            stick[g] = {name: [fr[name] for fr in frames] for name in frames[0]}
-            stick[g]["length_change"] = frame_eps[g][b]
-            stick[g]["tendon_length_m"] = np.asarray(tendons, dtype=np.float64)
+            st: dict = {name: [fr[name] for fr in frames] for name in frames[0]}
+            st["length_change"] = frame_eps[g][b]
+            st["tendon_length_m"] = np.asarray(tendons, dtype=np.float64)
+            stick[g] = st
         rng = ranges.get(key)
         fit_b: dict = {}
         counts: dict = {"searched": [0, 0], "held_out": [0, 0], "outside_range": 0, "other_sizes": 0, "no_size": 0}
