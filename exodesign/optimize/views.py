@@ -105,6 +105,21 @@ def _curves(designs, gaitset) -> list[dict]:
     return out
 
 
+def _worst_curves(design, wearers: dict) -> dict:
+    """{gait: ``contraction`` / ``stretch`` [T, 6] — per muscle the length change ε of the wearer who
+    contracts (stretches) it most over the cycle, and ``contraction_subject`` / ``stretch_subject``
+    [6] who} of one design over ``wearers`` {gait: GaitSet} (the wearers its margins are over)."""
+    out = {}
+    for g, gs in wearers.items():
+        eps = evaluate([design], gs).length_change[0]          # [S, T, 6]
+        kc, ks = eps.min(axis=1).argmin(axis=0), eps.max(axis=1).argmax(axis=0)
+        m = np.arange(eps.shape[2])
+        ids = list(gs.subject_ids)
+        out[g] = {"contraction": eps[kc, :, m].T, "stretch": eps[ks, :, m].T,
+                  "contraction_subject": [ids[i] for i in kc], "stretch_subject": [ids[i] for i in ks]}
+    return out
+
+
 def _wearers(searched: dict, held: dict) -> dict:
     """Per gait: the searched wearers, then the held-out ones (``subject_id``, ``height_m``, ``held_out``)."""
     out = {}
@@ -166,7 +181,8 @@ def design_views(problem, designs: dict, *, height_ranges: dict | None = None, s
     ``max_stretch``: the McKibben limits [6]; ``sizing_contraction``, ``sizing_stretch``: less the
     study's margins), ``stick`` {gait: per frame the points of :func:`stick_pose` and
     ``length_change`` [F, 6] of each muscle}, ``curves`` {gait: ``length_change`` / ``velocity``
-    {``mean``, ``low``, ``high``: [T, 6]}, ``n_subjects``}, ``fit`` {gait: ``fits`` [S] (None:
+    {``mean``, ``low``, ``high``: [T, 6]}, ``n_subjects``, ``worst`` (:func:`_worst_curves` over the
+    wearers of its margins, or None)}, ``fit`` {gait: ``fits`` [S] (None:
     outside its height range), ``outside`` [S] ("other size", "no size" or None inside it),
     ``worst_margin`` [S], ``worst`` [S]}, ``fit_counts`` (``searched``, ``held_out``: [fits, of];
     ``outside_range`` = ``other_sizes`` + ``no_size``) and ``margins``
@@ -225,13 +241,14 @@ def design_views(problem, designs: dict, *, height_ranges: dict | None = None, s
         wearers = everyone if rng is None else {g: gs for g, gs in gaits_in_range(everyone, rng).items()
                                                 if gs is not None}
         margins = margins_table(problem, d, wearers).to_dict("records") if wearers else []
+        worst = _worst_curves(d, wearers) if wearers else {}
         out["designs"][key] = {
             "name": d.name, "sizes": [m.size for m in d.muscles], "rest_length_m": np.array(d.rest_lengths),
             "tendon": d.tendon, "height_range_m": None if rng is None else [float(rng[0]), float(rng[1])],
             "limits": {"max_contraction": kmax[b], "max_stretch": smax[b], "sizing_contraction": kmar[b],
                        "sizing_stretch": smar[b]},
             "stick": stick,
-            "curves": {g: {**curves[g][b], "n_subjects": shown[g].n_subjects} for g in shown},
+            "curves": {g: {**curves[g][b], "n_subjects": shown[g].n_subjects, "worst": worst.get(g)} for g in shown},
             "fit": fit_b, "fit_counts": counts, "margins": margins,
         }
     return out

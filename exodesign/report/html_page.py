@@ -10,7 +10,7 @@ import numpy as np
 
 #: Style shared by the pages (each adds its own).
 BASE_CSS = """
-body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;margin:0 1.5em 2em;color:#222;background:#fff}
+body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;font-size:15px;margin:0 1.5em 2em;color:#222;background:#fff}
 h1{font-size:1.4em;margin:.6em 0 .2em} h2{font-size:1.15em;border-bottom:1px solid #ddd;margin-top:1.4em}
 .note{color:#555;font-size:.9em} code{background:#f3f3f3;padding:0 .2em;border-radius:3px}
 table{border-collapse:collapse;font-size:.85em} th,td{border:1px solid #ddd;padding:2px 6px;text-align:right}
@@ -58,17 +58,18 @@ def script_json(obj) -> str:
 def html_page(title: str, body: str, *, css: str = "", data: dict | None = None, script: str = "",
               body_attrs: str = "") -> str:
     """The whole page: ``title`` (escaped here), ``body`` (HTML), the style (:data:`BASE_CSS` and
-    ``css``), plotly.js, each ``data`` item as ``<script type="application/json" id=key>`` and the
-    page's ``script`` last."""
+    ``css``), each ``data`` item as ``<script type="application/json" id=key>``, plotly.js and the
+    page's ``script`` last: the body's HTML is parsed, and can be painted, before any script runs."""
     from plotly.offline import get_plotlyjs
 
     blocks = "".join(f'<script type="application/json" id="{html.escape(k)}">{script_json(v)}</script>\n'
                      for k, v in (data or {}).items())
     return f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>{html.escape(title)}</title>
+<meta name="viewport" content="width=device-width, initial-scale=1">
 <style>{BASE_CSS}{css}</style>
-<script>{get_plotlyjs()}</script>
 </head><body{' ' + body_attrs if body_attrs else ''}>{body}
-{blocks}<script>{script}</script>
+{blocks}<script>{get_plotlyjs()}</script>
+<script>{script}</script>
 </body></html>
 """

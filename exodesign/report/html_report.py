@@ -28,6 +28,7 @@ from ..files import write_text
 from ..geometry import MUSCLE_NAMES
 from ..optimize import pareto as P
 from .figures import MUSCLE_COLORS
+from .build_card import _md_code, build_card_html
 from .html_page import html_page, rounded as _r, rounded_parts
 from .markdown import DISPLAY, objective_text
 
@@ -129,6 +130,12 @@ def _page_design(run_dir: Path, key, view, views, trial: int, label: str, kind: 
         curves[g] = {"n": int(c["n_subjects"]),
                      "eps": {k: _r(100.0 * np.asarray(c["length_change"][k]).T, 2) for k in ("mean", "low", "high")},
                      "vel": {k: _r(np.asarray(c["velocity"][k]).T, 4) for k in ("mean", "low", "high")}}
+        w = c.get("worst")
+        if w is not None:            # the wearers who set the margins: their curves, each muscle's own
+            curves[g]["worst"] = {"contraction": _r(100.0 * np.asarray(w["contraction"]).T, 2),
+                                  "stretch": _r(100.0 * np.asarray(w["stretch"]).T, 2),
+                                  "contraction_subject": list(w["contraction_subject"]),
+                                  "stretch_subject": list(w["stretch_subject"])}
     lim = view["limits"]
     margins = view["margins"]
     return {
@@ -142,6 +149,7 @@ def _page_design(run_dir: Path, key, view, views, trial: int, label: str, kind: 
         "fit_counts": view["fit_counts"],
         "min_margin": [min((r["contraction_margin"] for r in margins), default=None),
                        min((r["stretch_margin"] for r in margins), default=None)],
+        "margins_pts": [[_r(100 * r["contraction_margin"], 2), _r(100 * r["stretch_margin"], 2)] for r in margins],
         "fit_html": _fit_html(view, views["wearers"], views["gaits"]), "margins_html": _margins_html(view),
     }
 
@@ -183,48 +191,67 @@ def _stick_bounds(designs: dict, legs: dict) -> list:
 
 
 # ---- figures (Plotly, built here, drawn by the page) -----------------------------------------------
-def _front_traces(table, dims, pareto_mask, keys, rec_row, three_d: bool, set_label: str, view=None,
-                  rec_label: str = "recommended", rec_name: str | None = None):
-    """Traces: infeasible, feasible dominated, the Pareto set, the recommended design and (3-D) the
-    selection; the 2-D plots mark the selection with shapes. ``view``: the axis ranges shown; of the
-    faded trials only those within one view-width of it are drawn (the rest could not be seen).
-    ``rec_name``: the recommended design's trace name (default ``rec_label``)."""
+def _marker_traces(marks, dims, three_d: bool) -> list:
+    """The page's named markers (``marks``: dicts with ``name``, ``values`` {objective: display
+    value}, ``key`` (the design a click selects; None: not clickable), ``symbol``, ``color``,
+    ``size``), each one trace with its own legend entry."""
+    kind = "scatter3d" if three_d else "scatter"
+    out = []
+    for m in marks:
+        t = {"type": kind, "mode": "markers", "name": m["name"],
+             "marker": {"size": m["size"] * (0.6 if three_d else 1.0), "symbol": m["symbol"], "color": m["color"],
+                        "line": {"width": 2 if "open" in m["symbol"] else 1, "color": m.get("line", "#000")}}}
+        for ax, o in zip("xyz", dims):
+            t[ax] = [m["values"][o]]
+        if m["key"] is None:
+            t["hoverinfo"] = "skip"
+        else:
+            t["customdata"] = [m["key"]]
+            t["hovertemplate"] = (m["name"] + "<br>" + "<br>".join(f"{DISPLAY[o][2]}: %{{{ax}}}" for ax, o in zip("xyz", dims))
+                                  + "<br>(click: select, shift-click: compare)<extra></extra>")
+        out.append(t)
+    return out
+
+
+def _front_traces(table, dims, pareto_mask, keys, marks, three_d: bool, set_label: str):
+    """Traces: infeasible (coloured by their constraint violation), feasible dominated, the Pareto
+    set, then the named markers (:func:`_marker_traces`) and (3-D) the selection; the 2-D plots
+    mark the selection with shapes. Every trial is drawn; the faded ones take no click (the page's
+    click goes to the nearest design)."""
     feas = table["feasible"].to_numpy(dtype=bool)
     vals = [_objective_values(table, d) for d in dims]
     number = table["number"].to_numpy()
     kind = "scatter3d" if three_d else "scatter"
-    rec_key = "recommended" if rec_label == "recommended" else (str(int(number[rec_row][0])) if rec_row is not None else "")
-    near = np.ones(len(table), dtype=bool)
-    if view is not None:
-        for v, (lo, hi) in zip(vals, view):
-            near &= (v >= lo - (hi - lo)) & (v <= hi + (hi - lo))
+    axes = "xyz"
+    hover_xyz = "".join(f"<br>{DISPLAY[o][2]}: %{{{ax}}}" for ax, o in zip(axes, dims))
+    finite = np.logical_and.reduce([np.isfinite(v) for v in vals])
 
-    def trace(mask, name, marker, custom=None, hover="trial %{text}"):
+    def trace(mask, name, marker, custom=None, hover=""):
+        mask = mask & finite
         t = {"type": kind, "mode": "markers", "name": name, "marker": marker,
-             "text": [str(int(n)) for n in number[mask]], "hovertemplate": hover + "<extra>" + name + "</extra>"}
-        for ax, v in zip("xyz", vals):
+             "text": [str(int(n)) for n in number[mask]],
+             "hovertemplate": "trial %{text}" + hover_xyz + hover + "<extra>" + name + "</extra>"}
+        for ax, v in zip(axes, vals):
             t[ax] = _r(v[mask], 6)
         if custom is not None:
             t["customdata"] = custom
         return t
 
-    def faded(mask, what):
-        shown = int((mask & near).sum())
-        return f"{what} ({int(mask.sum())}" + (f"; {shown} near the front drawn)" if shown < mask.sum() else ")")
-
     small = 3 if three_d else 5
     dominated = feas & ~pareto_mask
-    out = [trace(~feas & near, faded(~feas, "infeasible"), {"size": small, "color": "#9a9a9a", "opacity": 0.25}),
-           trace(dominated & near, faded(dominated, "feasible, dominated"),
+    bad = ~feas & finite
+    viol = np.log10(np.maximum(table["total_violation"].to_numpy(dtype=np.float64)[bad], 1e-12))
+    inf_marker = {"size": small, "opacity": 0.45, "color": _r(viol, 2), "colorscale": [[0, "#d9d9d9"], [1, "#b2182b"]],
+                  "showscale": False}
+    out = [trace(~feas, f"infeasible ({int(bad.sum())}; redder: larger violation)", inf_marker,
+                 hover="<br>log₁₀ Σ violation: %{marker.color}"),
+           trace(dominated, f"dominated ({int((dominated & finite).sum())})",
                  {"size": small + 1, "color": "#1f77b4", "opacity": 0.35}),
            trace(pareto_mask, f"{set_label} ({int(pareto_mask.sum())})",
                  {"size": 7 if three_d else 10, "color": "#ff7f0e", "line": {"width": 1, "color": "#333"}},
-                 custom=keys, hover="trial %{text} (click: select, shift-click: compare)")]
-    if rec_row is not None:
-        t = trace(rec_row, rec_name or rec_label, {"size": 9 if three_d else 18, "symbol": "diamond" if three_d else "star",
-                                       "color": "#ffd700", "line": {"width": 1, "color": "#000"}},
-                  custom=[rec_key], hover=(rec_name or rec_label) + " (trial %{text})")
-        out.append(t)
+                 custom=[k for k, f in zip(keys, finite[pareto_mask]) if f],
+                 hover="<br>(click: select, shift-click: compare)")]
+    out += _marker_traces(marks, dims, three_d)
     if three_d:
         sel = {"type": kind, "mode": "markers", "name": "selected", "hoverinfo": "skip",
                "marker": {"size": 12, "color": list(SLOT_COLORS[:1]), "symbol": "circle-open"}, "x": [], "y": [], "z": []}
@@ -232,42 +259,50 @@ def _front_traces(table, dims, pareto_mask, keys, rec_row, three_d: bool, set_la
     return out
 
 
-def _front_figures(table, objectives, both_rows, rec_trial, set_label: str, rec_label: str = "recommended",
-                   rec_name: str | None = None):
+def _axis_title(o: str) -> str:
+    """A front's axis title: the objective's short label and which way is better."""
+    return DISPLAY[o][2] + (" (higher is better)" if "higher is better" in DISPLAY[o][1] else " (lower is better)")
+
+
+def _ranges(values_of: dict, objectives) -> dict:
+    return {o: _zoom(values_of[o]) for o in objectives}
+
+
+def _front_figures(table, objectives, both_rows, marks, set_label: str) -> tuple[list, dict | None]:
     """The 2-D projections of each objective pair and, with three or more objectives, a 3-D view,
-    each zoomed to the designs shown (``both_rows``); ``rec_name`` as :func:`_front_traces`'s."""
+    each zoomed to the designs shown (``both_rows``) and the markers, with the whole range of the
+    trials as the other view (``ranges``: ``zoom`` and ``whole``, the page's toggle)."""
     numbers = set(int(n) for n in both_rows["number"])
     pareto = table["number"].isin(numbers).to_numpy()
     keys = [str(int(n)) for n in table["number"].to_numpy()[pareto]]      # customdata: the design keys
-    rec_row = (table["number"] == rec_trial).to_numpy() if rec_trial is not None else None
-    if rec_row is not None and not rec_row.any():
-        rec_row = None
     figs = []
-    zoom_of = {o: _zoom(_objective_values(both_rows, o)) for o in objectives} if len(both_rows) else {}
+    shown = {o: np.concatenate([_objective_values(both_rows, o), [m["values"][o] for m in marks]]) for o in objectives}
+    zoom_of = _ranges(shown, objectives) if len(both_rows) else {}
+    ctx = table[table["feasible"]] if table["feasible"].any() else table     # the whole view: every feasible trial
+    whole_of = {o: _zoom(np.concatenate([_objective_values(ctx, o), shown[o]]), 0.04) for o in objectives}
     for a, b in combinations(objectives, 2):
-        xaxis: dict = {"title": {"text": DISPLAY[a][1]}}
-        yaxis: dict = {"title": {"text": DISPLAY[b][1]}}
-        layout = {"xaxis": xaxis, "yaxis": yaxis,
-                  "margin": {"l": 70, "r": 10, "t": 30, "b": 40}, "height": 470, "template": "plotly_white",
-                  "legend": {"font": {"size": 10}, "orientation": "h", "y": -0.22, "yanchor": "top"},
-                  "hovermode": "closest", "title": {"text": f"{a} vs {b}", "font": {"size": 13}}}
+        xaxis: dict = {"title": {"text": _axis_title(a)}}
+        yaxis: dict = {"title": {"text": _axis_title(b)}}
+        layout = {"xaxis": xaxis, "yaxis": yaxis, "font": {"size": 13},
+                  "margin": {"l": 75, "r": 10, "t": 34, "b": 50}, "height": 500, "template": "plotly_white",
+                  "legend": {"font": {"size": 12}, "orientation": "h", "y": -0.17, "yanchor": "top"},
+                  "hovermode": "closest", "title": {"text": f"{a} vs {b}", "font": {"size": 14}}}
         if zoom_of:
             xaxis["range"], yaxis["range"] = zoom_of[a], zoom_of[b]
-        view = [zoom_of[a], zoom_of[b]] if zoom_of else None
-        figs.append({"dims": [a, b], "data": _front_traces(table, (a, b), pareto, keys, rec_row, False, set_label, view,
-                                                            rec_label, rec_name),
-                     "layout": layout})
+        figs.append({"dims": [a, b], "data": _front_traces(table, (a, b), pareto, keys, marks, False, set_label),
+                     "layout": layout,
+                     "ranges": {"zoom": [zoom_of.get(a), zoom_of.get(b)], "whole": [whole_of[a], whole_of[b]]}})
     three = None
     if len(objectives) >= 3:
         dims = tuple(objectives[:3])
-        scene = {ax + "axis": {"title": {"text": DISPLAY[o][2]}, **({"range": zoom_of[o]} if zoom_of else {})}
+        scene = {ax + "axis": {"title": {"text": DISPLAY[o][2], "font": {"size": 12}},
+                               **({"range": zoom_of[o]} if zoom_of else {})}
                  for ax, o in zip("xyz", dims)}
-        view = [zoom_of[o] for o in dims] if zoom_of else None
-        three = {"dims": list(dims), "data": _front_traces(table, dims, pareto, keys, rec_row, True, set_label, view,
-                                                           rec_label, rec_name),
-                 "layout": {"scene": scene, "height": 520, "margin": {"l": 0, "r": 0, "t": 30, "b": 0},
-                            "template": "plotly_white", "legend": {"font": {"size": 10}},
-                            "title": {"text": " vs ".join(dims) + " (zoomed to the Pareto set)", "font": {"size": 13}}}}
+        three = {"dims": list(dims), "data": _front_traces(table, dims, pareto, keys, marks, True, set_label),
+                 "ranges": {"zoom": [zoom_of.get(o) for o in dims], "whole": [whole_of[o] for o in dims]},
+                 "layout": {"scene": scene, "height": 560, "margin": {"l": 10, "r": 10, "t": 34, "b": 10},
+                            "template": "plotly_white", "legend": {"font": {"size": 12}}, "font": {"size": 12},
+                            "title": {"text": " vs ".join(dims), "font": {"size": 14}}}}
     return figs, three
 
 
@@ -290,21 +325,81 @@ def _parcoords(table, problem, both_rows) -> tuple[dict, str]:
             + (" (evenly spaced by trial number)" if n_bad < len(bad) else ""))
     order = np.flatnonzero(keep)[np.argsort(cat[keep], kind="stable")]
     t = table.iloc[order]
-    dims = []
+    dims, muscle_of = [], []
     for o in problem.objective_names:
         v = _objective_values(t, o)
         dims.append({"label": DISPLAY[o][2], "values": _r(v, 5)})
-    for n in space.names:
-        dims.append({"label": f"{n} [mm]", "values": _mm(t[n].to_numpy(dtype=np.float64))})
-    for n, (_, choices) in zip(space.size_names, space.size_choices):
+        muscle_of.append(None)
+    for var in space.variables:
+        dims.append({"label": f"{var.name} [mm]", "values": _mm(t[var.name].to_numpy(dtype=np.float64))})
+        muscle_of.append(MUSCLE_NAMES[var.muscle])
+    for n, (i, choices) in zip(space.size_names, space.size_choices):
         idx = [list(choices).index(str(v)) if str(v) in choices else -1 for v in t[n]]
         dims.append({"label": n, "values": idx, "tickvals": list(range(len(choices))), "ticktext": list(choices)})
-    data = [{"type": "parcoords", "dimensions": dims, "labelangle": -30, "labelside": "top",
-             "labelfont": {"size": 10}, "tickfont": {"size": 9},
+        muscle_of.append("size")
+    n_obj = len(problem.objective_names)
+    objs = list(range(n_obj))
+    groups = [["objectives and catalogue sizes", objs + [j for j, m in enumerate(muscle_of) if m == "size"]]]
+    groups += [[f"objectives and {m}'s attachments", objs + [j for j, k in enumerate(muscle_of) if k == m]]
+               for m in MUSCLE_NAMES if m in muscle_of]
+    groups.append([f"everything ({len(dims)} axes)", list(range(len(dims)))])
+    data = [{"type": "parcoords", "dimensions": dims, "labelangle": -25, "labelside": "top",
+             "labelfont": {"size": 12}, "tickfont": {"size": 11}, "rangefont": {"size": 10},
              "line": {"color": [int(c) for c in cat[order]], "cmin": 0, "cmax": 2, "showscale": False,
                       "colorscale": [[0, "#c9c9c9"], [0.5, "#6fa8dc"], [1, "#ff7f0e"]]}}]
-    return {"data": data, "layout": {"height": 460, "margin": {"l": 60, "r": 160, "t": 150, "b": 30},
-                                     "template": "plotly_white"}}, said
+    return {"data": data, "groups": groups, "trials": [int(n) for n in t["number"]],
+            "layout": {"height": 480, "margin": {"l": 70, "r": 70, "t": 130, "b": 30}, "template": "plotly_white",
+                       "font": {"size": 12}}}, said
+
+
+def _sensitivity_figure(analysis) -> dict | None:
+    """The built design's attachment tolerances (− and + [mm], ``tolerances.csv``) and the
+    derivative of each muscle's smallest contraction and stretch margin with each coordinate
+    [points/mm]: which coordinates matter, smallest tolerance first. None without a built design."""
+    v = analysis.verdict
+    if v is None or v.get("tolerances") is None or not len(v["tolerances"]):
+        return None
+    t = v["tolerances"].sort_values(["tolerance_m", "tolerance_minus_m", "tolerance_plus_m"], kind="mergesort")
+    cap = float(t.attrs.get("search_m", 0.02))
+    names = [f"{r.muscle} {r.point} {r.coordinate}" for r in t.itertuples()]
+
+    def capped(x):
+        x = np.asarray(x, dtype=np.float64)
+        return _r(1000 * np.where(np.isfinite(x), x, cap), 2), [("" if np.isfinite(u) else f" (no limit within {1000 * cap:g} mm)")
+                                                              for u in x]
+    minus, mtext = capped(t["tolerance_minus_m"])
+    plus, ptext = capped(t["tolerance_plus_m"])
+    data = [{"type": "bar", "orientation": "h", "y": names, "x": [-u for u in minus], "name": "− tolerance [mm]",
+             "marker": {"color": "#6baed6"}, "text": mtext, "hovertemplate": "%{y}: −%{customdata} mm%{text}<extra></extra>",
+             "customdata": minus, "textposition": "none"},
+            {"type": "bar", "orientation": "h", "y": names, "x": plus, "name": "+ tolerance [mm]",
+             "marker": {"color": "#2171b5"}, "text": ptext, "hovertemplate": "%{y}: +%{x} mm%{text}<extra></extra>",
+             "textposition": "none"}]
+    for col, name, color in (("d_contraction_margin_per_mm", "d(contraction margin)/d(coordinate)", "#d95f02"),
+                             ("d_stretch_margin_per_mm", "d(stretch margin)/d(coordinate)", "#7570b3")):
+        data.append({"type": "bar", "orientation": "h", "y": names, "x": _r(100 * t[col].to_numpy(dtype=np.float64), 3),
+                     "name": name + " [points/mm]", "marker": {"color": color}, "xaxis": "x2", "yaxis": "y2",
+                     "hovertemplate": "%{y}: %{x} points/mm<extra>" + name + "</extra>"})
+    h = 140 + 22 * len(names)
+    return {"data": data, "layout": {
+        "height": h, "template": "plotly_white", "barmode": "overlay", "font": {"size": 12},
+        "margin": {"l": 230, "r": 20, "t": 40, "b": 50}, "legend": {"orientation": "h", "y": 1.0, "yanchor": "bottom"},
+        "xaxis": {"domain": [0, 0.47], "title": {"text": "tolerance: − / + [mm] (bars at the edge: no limit within the search)"},
+                  "range": [-1000 * cap * 1.05, 1000 * cap * 1.05]},
+        "yaxis": {"autorange": "reversed", "automargin": True},
+        "xaxis2": {"domain": [0.53, 1], "title": {"text": "margin change per mm [points/mm]"}, "zeroline": True},
+        "yaxis2": {"autorange": "reversed", "anchor": "x2", "showticklabels": False, "matches": "y"}}}
+
+
+def _convergence_html(analysis) -> str:
+    """The run's convergence verdict and first feasible generation, as ``report.md`` says them."""
+    conv = analysis.convergence
+    if not conv:
+        return ""
+    first = conv["first_feasible_generation"]
+    said = (f"No feasible design in {conv['generations']} generations" if first is None else
+            f"First feasible design in generation {first} of {conv['generations']}")
+    return (f"<p id='convergence-said'><b>{html.escape(said)}</b>; {_md_code(conv['sentence'])}.</p>")
 
 
 def _hypervolume_figure(views, hv) -> dict:
@@ -379,6 +474,34 @@ def _summary_html(analysis) -> str:
     return s + "</p>"
 
 
+def _marks(a, tab, objectives, built, knee, set_name: str) -> list:
+    """The fronts' named markers: the built design at its own objectives (a click selects it), the
+    search trial it came from and the knee of the Pareto set (rings around their Pareto points);
+    without a built design the recommended or least-infeasible trial."""
+    rec = a.recommended
+
+    def at(trial):
+        r = tab.loc[int(trial)]
+        return {o: _r(DISPLAY[o][0] * r[P.OBJECTIVE_COLUMNS[o]], 6) for o in objectives}
+
+    marks = []
+    if built is not None:
+        marks.append({"name": "built design (recommended.yaml)",
+                      "values": {o: _r(DISPLAY[o][0] * built["objectives"][o], 6) for o in objectives},
+                      "key": "recommended", "symbol": "star", "color": "#ffd700", "size": 18})
+        marks.append({"name": f"its search trial {built['trial']}", "values": at(built["trial"]),
+                      "key": None, "symbol": "square-open", "color": "#000", "line": "#000", "size": 16})
+    elif rec is not None:
+        feasible = bool(rec["feasible"])
+        marks.append({"name": f"recommended: trial {rec['trial']}" if feasible else f"least infeasible: trial {rec['trial']}",
+                      "values": at(rec["trial"]), "key": "recommended" if feasible else str(int(rec["trial"])),
+                      "symbol": "star", "color": "#ffd700", "size": 18})
+    if set_name == "both" and knee is not None and int(knee) in tab.index:
+        marks.append({"name": f"knee: trial {int(knee)}", "values": at(knee), "key": None,
+                      "symbol": "diamond-open", "color": "#2ca02c", "line": "#2ca02c", "size": 17})
+    return marks
+
+
 def page_data(run_dir, analysis, views) -> tuple[dict, dict, str]:
     """(data, figures, Pareto-table HTML) of the page: every number in display units."""
     a = analysis
@@ -411,7 +534,12 @@ def page_data(run_dir, analysis, views) -> tuple[dict, dict, str]:
         objs = [_r(DISPLAY[o][0] * values[o], 6) for o in objectives]
         d = _page_design(run_dir, key, view, views, trial, label, kind, objs)
         d["objective_values"] = values
-        d["front"] = [_r(DISPLAY[o][0] * r[P.OBJECTIVE_COLUMNS[o]], 6) for o in objectives]    # as the plots' points
+        d["objective_text"] = [objective_text(o, values[o]) for o in objectives]
+        d["short"] = "built design" if key == "recommended" else f"trial {trial}"
+        d["file"] = ("designs/recommended.yaml" if key == "recommended" else
+                     f"designs/{'both' if set_name == 'both' else 'least_infeasible'}_{trial}.yaml")
+        d["front"] = (objs if key == "recommended" and built is not None     # where the plots draw it
+                      else [_r(DISPLAY[o][0] * r[P.OBJECTIVE_COLUMNS[o]], 6) for o in objectives])
         d["sizes_searched"] = ([view["sizes"][i] for i, _ in problem.space.size_choices] if key == "recommended"
                                else [r[n] for n in problem.space.size_names])
         d["rest_sum_mm"] = float(1000 * np.sum(view["rest_length_m"]))
@@ -421,12 +549,10 @@ def page_data(run_dir, analysis, views) -> tuple[dict, dict, str]:
         order.remove("recommended")
         order.insert(0, "recommended")
     label = "Pareto set, all objectives" if set_name == "both" else "least infeasible (NOT feasible)"
-    fronts, three = _front_figures(table, objectives, rows, rec["trial"] if rec else None, label,
-                                   "recommended" if rec is None or rec["feasible"] else "least infeasible",
-                                   "recommended: its search trial, as searched" if built is not None else None)
+    fronts, three = _front_figures(table, objectives, rows, _marks(a, tab, objectives, built, knee, set_name), label)
     parcoords, drawn = _parcoords(table, problem, rows)
     figures = {"fronts": fronts, "three": three, "parcoords": parcoords, "parcoords_drawn": drawn,
-               "hypervolume": _hypervolume_figure(views, a.hypervolume)}
+               "hypervolume": _hypervolume_figure(views, a.hypervolume), "sensitivity": _sensitivity_figure(a)}
     data = {
         "study": a.study.name, "run_dir": run_dir.as_posix(), "objectives": objectives,
         "objective_labels": [DISPLAY[o][2] for o in objectives],
@@ -457,23 +583,34 @@ def render_report_html(run_dir, analysis, views) -> str:
     a = analysis
     n_front = len(figures["fronts"])
     fronts = "".join(f"<div class='plot front' id='front-{i}'></div>" for i in range(n_front))
+    groups = "".join(f"<option value='{i}'>{html.escape(g[0])}</option>" for i, g in enumerate(figures["parcoords"]["groups"]))
+    sens = figures["sensitivity"] is not None
     body = f"""
-<header><h1>exodesign optimize — {html.escape(a.study.name)}</h1>{_summary_html(a)}
-<p class='note'>Click a design (a Pareto point or a table row) to select it; shift-click adds it side by side
-(up to three). Objectives in display units; length change ε in % of rest length (&gt; 0 stretch), margins in
-percentage points, lengths in mm, heights in cm, angles in degrees.</p></header>
+<header><h1>exodesign optimize — {html.escape(a.study.name)}</h1>{_summary_html(a)}</header>
+{build_card_html(run_dir, a)}
+<p class='note'>Click a design (a Pareto point, the built design's star or a table row) to select it; shift-click
+adds it side by side (up to three). Objectives in display units; length change ε in % of rest length (&gt; 0
+stretch), margins in percentage points, lengths in mm, heights in cm, angles in degrees.</p>
 <section id='front'><h2>The front</h2>{_embedded_html(views, len(data["designs"]) - ("recommended" in data["designs"]))}
-<label><input type='checkbox' id='show-others' checked> show dominated and infeasible trials (faded; the legend
-hides each group)</label>
+<div class='controls'><label><input type='checkbox' id='show-others' checked> show dominated and infeasible trials
+(faded; they take no click; the legend hides each group)</label>
+<button id='zoom-toggle' type='button'>show the whole range</button>
+<span id='zoom-said' class='note'>zoomed to the Pareto set and the markers</span></div>
 <p id='no-views' class='note' role='status'></p>
-<div class='grid fronts'>{fronts}</div>
+<div id='front-layout'><div class='grid fronts'>{fronts}</div>
+<aside id='compare'><h3>Selected designs</h3><div id='compare-table'></div>
+<p class='note'><a href='#detail'>their curves, stick figures and fit per wearer ↓</a></p></aside></div>
 <div class='plot' id='front-3d'></div></section>
 <section id='parallel'><h2>Parallel coordinates</h2><p class='note'>Objectives and design variables of
-{html.escape(figures["parcoords_drawn"])} (orange: the Pareto set, blue: feasible, grey: infeasible); drag along
-an axis to brush.</p>
+{html.escape(figures["parcoords_drawn"])} (orange: the Pareto set, blue: feasible, grey: infeasible). Drag along
+an axis to brush: the table of Pareto designs and the fronts keep only the designs inside every brush (the
+built design by its search trial).</p>
+<div class='controls'><label>axes: <select id='pc-group'>{groups}</select></label>
+<button id='pc-clear' type='button'>clear the brushes</button> <span id='brush-said' class='note' role='status'></span></div>
 <div class='plot' id='parcoords'></div></section>
-<section id='convergence'><h2>Hypervolume per generation</h2><p class='note'>Of the feasible front after each
-generation, in the minimised form, up to the reference point of <code>exodesign.optimize.pareto</code>.</p>
+{"<section id='sensitivity'><h2>Sensitivity of the built design</h2><p class='note'>Left: how far each attachment coordinate of <code>designs/recommended.yaml</code> may be off on its own, each way, before some wearer of its range reaches a McKibben limit (<code>tolerances.csv</code>; smallest first). Right: how fast each muscle's smallest contraction and stretch margin changes with the coordinate (exact central differences, percentage points per mm): the coordinates that matter most.</p><div class='plot' id='sensitivity-plot'></div></section>" if sens else ""}
+<section id='convergence'><h2>Hypervolume per generation</h2>{_convergence_html(a)}<p class='note'>Of the feasible
+front after each generation, in the minimised form, up to the reference point of <code>exodesign.optimize.pareto</code>.</p>
 <div class='plot' id='hypervolume'></div></section>
 <section id='designs'><h2>Pareto designs</h2>{table_html}</section>
 <section id='detail'><h2>Selected designs</h2>
@@ -491,11 +628,21 @@ def write_report_html(run_dir, analysis, views) -> str:
 
 
 _CSS = """
+#build{border:2px solid #1a7f37;border-radius:6px;padding:.2em 1em .8em;margin:.8em 0;background:#f6fbf7}
+#build.none{border-color:#c62828;background:#fdf3f3} #build h2{border:none;margin-top:.5em}
+#build .lead{font-size:1.08em} #build-sizes tr.built{background:#e3f4e7;font-weight:600}
+.scroll-x{overflow-x:auto;max-width:100%}
+#front-layout{display:grid;grid-template-columns:minmax(0,1fr) minmax(320px,30%);gap:12px;align-items:start}
+#compare{position:sticky;top:0;max-height:100vh;overflow:auto;border-left:1px solid #ddd;padding-left:10px}
+#compare h3{margin:.3em 0;font-size:1em} #compare-grid{table-layout:fixed;width:100%;font-size:.8em}
+#compare-grid th,#compare-grid td{overflow-wrap:anywhere;word-break:break-word}
+#compare-grid col.what{width:34%} #compare-grid tbody th{text-align:left;font-weight:normal;color:#444;position:static}
+tr.brushed-out{display:none}
 .grid.fronts{display:grid;grid-template-columns:repeat(auto-fill,minmax(460px,1fr));gap:8px}
 #pareto-table tbody tr{cursor:pointer} #pareto-table tbody tr:hover{background:#fff4e0}
 #pareto-table tr.selected{background:#ffe0e0;font-weight:600} #pareto-table tr.compared{background:#efe6ff}
 .controls{margin:.4em 0} .controls label{margin-right:.8em}
-#columns{display:grid;gap:14px} .col{border-top:4px solid #d62728;padding-top:4px;min-width:0}
+#columns{display:grid;gap:14px} .col{border-top:4px solid #d62728;padding-top:4px;min-width:0;overflow-wrap:anywhere}
 .col h3{font-size:1em;margin:.3em 0} .col .close{float:right;cursor:pointer;border:none;background:none;font-size:1.1em}
 .cmd{font-family:ui-monospace,Menlo,Consolas,monospace;font-size:.8em;background:#f3f3f3;padding:4px;display:block;
  word-break:break-all;user-select:all}
@@ -526,28 +673,118 @@ _JS = r"""
     }, {rootMargin: '150px'});
     io.observe(el);
   }
+  const PICK_PX = 14;           // a click within this many pixels of a design selects it, whatever lies on top
   const fronts = [];
-  function front(gd, f) {
-    fronts.push({gd: gd, dims: f.dims, three: gd.id === 'front-3d'});
-    Plotly.newPlot(gd, f.data, f.layout, CFG).then(() => {
+  let whole = false;
+  function nearestDesign(f, ev) {   // the design marker nearest the click (2-D), or the point clicked (3-D)
+    const p = ev.points && ev.points[0];
+    const own = p && p.customdata != null ? String(p.customdata) : null;
+    if (f.three || !ev.event) return own;
+    const L = f.gd._fullLayout, r = f.gd.getBoundingClientRect();
+    const mx = ev.event.clientX - r.left - L._size.l, my = ev.event.clientY - r.top - L._size.t;
+    let best = null, bd = PICK_PX;
+    f.gd.data.forEach(t => {
+      if (!t.customdata || t.visible === false || t.name === 'selected') return;
+      t.x.forEach((x, i) => {
+        const d = Math.hypot(L.xaxis.l2p(x) - mx, L.yaxis.l2p(t.y[i]) - my);
+        if (d <= bd) { bd = d; best = String(t.customdata[i]); }
+      });
+    });
+    return best !== null ? best : own;
+  }
+  function applyRange(f) {
+    if (!f.gd.data) return;
+    const R = f.ranges[whole ? 'whole' : 'zoom'];
+    if (!R || R.some(r => !r)) return;
+    if (f.three) Plotly.relayout(f.gd, {'scene.xaxis.range': R[0], 'scene.yaxis.range': R[1], 'scene.zaxis.range': R[2]});
+    else Plotly.relayout(f.gd, {'xaxis.range': R[0], 'yaxis.range': R[1]});
+  }
+  function front(gd, fig) {
+    const f = {gd: gd, dims: fig.dims, three: gd.id === 'front-3d', ranges: fig.ranges};
+    fronts.push(f);
+    Plotly.newPlot(gd, fig.data, fig.layout, CFG).then(() => {
       if (!others.checked) Plotly.restyle(gd, {visible: false}, [0, 1]);
-      mark(fronts.find(x => x.gd === gd)); drawn(gd);
+      if (whole) applyRange(f);
+      mark(f); brushFront(f); drawn(gd);
     });
     gd.on('plotly_click', ev => {
-      const p = ev.points && ev.points[0];
-      if (p && p.customdata != null) select(String(p.customdata), shift || (ev.event && ev.event.shiftKey));
+      const key = nearestDesign(f, ev), p = ev.points && ev.points[0];
+      if (key !== null) select(key, shift || (ev.event && ev.event.shiftKey));
       const said = document.getElementById('no-views');
-      said.textContent = p && p.customdata != null && !(String(p.customdata) in D.designs)
-        ? 'trial ' + p.customdata + ': its views are not embedded (see above); its file: designs/both_' + p.customdata + '.yaml'
-        : '';
+      said.textContent = key !== null && !(key in D.designs)
+        ? 'trial ' + key + ': its views are not embedded (see above); its file: designs/both_' + key + '.yaml'
+        : key === null && p ? 'trial ' + p.text + ' is not a design of the Pareto set (dominated or infeasible)' : '';
     });
   }
   FIG.fronts.forEach((f, i) => front(document.getElementById('front-' + i), f));
   const g3 = document.getElementById('front-3d');
   if (FIG.three) whenVisible(g3, () => front(g3, FIG.three)); else g3.remove();
   performance.mark('exo-fronts');
-  const pc = document.getElementById('parcoords');
-  whenVisible(pc, () => Plotly.newPlot(pc, FIG.parcoords.data, FIG.parcoords.layout, CFG).then(() => drawn(pc)));
+  const zoomBtn = document.getElementById('zoom-toggle');
+  body.dataset.frontView = 'zoom';
+  zoomBtn.addEventListener('click', () => {
+    whole = !whole;
+    body.dataset.frontView = whole ? 'whole' : 'zoom';
+    zoomBtn.textContent = whole ? 'zoom to the Pareto set' : 'show the whole range';
+    document.getElementById('zoom-said').textContent = whole ? 'the whole range of the feasible trials'
+      : 'zoomed to the Pareto set and the markers';
+    fronts.forEach(applyRange);
+  });
+
+  // ---- parallel coordinates: axis groups, brushes that filter the table and the fronts
+  const PC = FIG.parcoords, pc = document.getElementById('parcoords'), brush = {};
+  let pcDims = PC.groups[0][1], pass = null;
+  function inRange(v, cr) { const rs = Array.isArray(cr[0]) ? cr : [cr]; return rs.some(r => v >= r[0] && v <= r[1]); }
+  function pcPlot() {
+    const base = PC.data[0];
+    const dims = pcDims.map(i => Object.assign({}, base.dimensions[i], brush[i] ? {constraintrange: brush[i]} : {}));
+    return Plotly.react(pc, [Object.assign({}, base, {dimensions: dims})], PC.layout, CFG).then(() => drawn(pc));
+  }
+  function readBrushes() {
+    const dims = pc.data && pc.data[0].dimensions;
+    if (!dims) return;
+    pcDims.forEach((i, j) => {
+      const cr = dims[j].constraintrange;
+      if (cr && cr.length) brush[i] = cr; else delete brush[i];
+    });
+    applyBrush();
+  }
+  function applyBrush() {
+    const keys = Object.keys(brush);
+    pass = keys.length ? new Set() : null;
+    if (pass) PC.trials.forEach((n, line) => {
+      if (keys.every(i => inRange(PC.data[0].dimensions[i].values[line], brush[i]))) pass.add(String(n));
+    });
+    let shown = 0;
+    rows.forEach(tr => {
+      const out = pass !== null && !pass.has(tr.dataset.trial);
+      tr.classList.toggle('brushed-out', out); if (!out) shown++;
+    });
+    body.dataset.brushed = pass === null ? '' : String(shown);
+    document.getElementById('brush-said').textContent = pass === null ? '' :
+      shown + ' of ' + rows.length + ' designs of the table and ' + pass.size + ' of ' + PC.trials.length +
+      ' drawn trials inside the brushes';
+    fronts.forEach(brushFront);
+  }
+  function brushFront(f) {
+    if (!f.gd.data) return;
+    const t = f.gd.data[2], idx = pass === null ? null : t.text.map((n, i) => pass.has(n) ? i : -1).filter(i => i >= 0);
+    Plotly.restyle(f.gd, {selectedpoints: [idx], 'unselected.marker.opacity': 0.12}, [2]);
+  }
+  function pcShow() {
+    pcPlot().then(() => { if (!pc.dataset.listening) { pc.on('plotly_restyle', readBrushes); pc.dataset.listening = '1'; } });
+  }
+  whenVisible(pc, pcShow);
+  document.getElementById('pc-group').addEventListener('change', e => {
+    pcDims = PC.groups[+e.target.value][1];
+    if (pc.dataset.drawn) pcShow();
+  });
+  document.getElementById('pc-clear').addEventListener('click', () => {
+    Object.keys(brush).forEach(k => delete brush[k]);
+    applyBrush(); if (pc.dataset.drawn) pcShow();
+  });
+  const sv = document.getElementById('sensitivity-plot');
+  if (sv && FIG.sensitivity) whenVisible(sv, () => Plotly.newPlot(sv, FIG.sensitivity.data, FIG.sensitivity.layout, CFG).then(() => drawn(sv)));
   const hv = document.getElementById('hypervolume');
   Plotly.newPlot(hv, FIG.hypervolume.data, FIG.hypervolume.layout, CFG).then(() => drawn(hv));
   performance.mark('exo-overview');
@@ -589,7 +826,32 @@ _JS = r"""
       tr.classList.toggle('compared', i > 0);
     });
     fronts.forEach(mark);
+    renderCompare();
     renderColumns();
+  }
+
+  // ---- the selected designs in one aligned table, beside the fronts
+  function esc(t) { return String(t).replace(/&/g, '&amp;').replace(/</g, '&lt;'); }
+  function renderCompare() {
+    const ds = selected.map(k => D.designs[k]);
+    const fit = c => c[0] + ' / ' + c[1];
+    const pts = x => x === null || x === undefined ? '–' : x.toFixed(2);
+    const lines = [['file', ds.map(v => '<code>' + esc(v.file) + '</code>')],
+      ['heights [cm]', ds.map(v => v.height_range_cm ? v.height_range_cm[0] + '–' + v.height_range_cm[1] : 'all')]];
+    D.objective_labels.forEach((l, j) => lines.push([l, ds.map(v => v.objective_text[j])]));
+    lines.push(['Σ rest length [mm]', ds.map(v => v.rest_sum_mm.toFixed(0))]);
+    lines.push(['searched wearers fitted', ds.map(v => fit(v.fit_counts.searched))]);
+    lines.push(['held-out wearers fitted', ds.map(v => v.fit_counts.held_out[1] ? fit(v.fit_counts.held_out) : '–')]);
+    lines.push(['smallest contraction margin [points]', ds.map(v => pts(v.min_margin[0] === null ? null : 100 * v.min_margin[0]))]);
+    lines.push(['smallest stretch margin [points]', ds.map(v => pts(v.min_margin[1] === null ? null : 100 * v.min_margin[1]))]);
+    D.muscles.forEach((m, i) => lines.push([m.replace('_', ' ') + ' margin, contraction / stretch [points]',
+      ds.map(v => v.margins_pts[i] ? pts(v.margins_pts[i][0]) + ' / ' + pts(v.margins_pts[i][1]) : '–')]));
+    const head = '<tr><th></th>' + ds.map((v, i) => '<th style="border-top:4px solid ' + D.slot_colors[i] + '">' +
+      esc(v.short) + '</th>').join('') + '</tr>';
+    document.getElementById('compare-table').innerHTML = '<table id="compare-grid" data-keys="' + selected.join(',') +
+      '"><colgroup><col class="what">' + ds.map(() => '<col>').join('') + '</colgroup><thead>' + head + '</thead><tbody>' +
+      lines.map(([k, vals]) => '<tr><th>' + esc(k) + '</th>' + vals.map(x => '<td>' + x + '</td>').join('') + '</tr>').join('') +
+      '</tbody></table>';
   }
 
   // ---- the selected designs, side by side
@@ -605,6 +867,12 @@ _JS = r"""
           name: g + ' 10–90 %'});
         data.push({x: x, y: c.mean[i], line: {color: col, dash: dash, width: 2}, xaxis: 'x' + ax, yaxis: 'y' + ax,
           name: g + ' mean (' + v.curves[g].n + ' wearers)', meta: v.key});
+        const w = v.curves[g].worst;
+        if (q === 'eps' && w) [['contraction', 'most contracted'], ['stretch', 'most stretched']].forEach(([k, what]) => {
+          data.push({x: x, y: w[k][i], line: {color: '#222', dash: gi === 0 ? 'dot' : 'dashdot', width: 1.2},
+            xaxis: 'x' + ax, yaxis: 'y' + ax, name: g + ', ' + what + ' wearer: ' + w[k + '_subject'][i],
+            hovertemplate: '%{y} % at %{x} %<extra>' + g + ', ' + what + ': ' + w[k + '_subject'][i] + '</extra>', worst: k});
+        });
       });
       if (q === 'eps') {        // ε = −max contraction and +max stretch; dotted: less the study's margins
         [['McKibben limits', 'contraction', 'stretch', 'solid'],
@@ -618,7 +886,7 @@ _JS = r"""
       layout['xaxis' + ax] = {range: [0, 100], title: {text: i >= 4 ? 'gait cycle [%]' : ''}};
       layout['yaxis' + ax] = {title: {text: q === 'eps' ? 'ε [%]' : 'dl/dt [m/s]', font: {size: 10}}};
       layout.annotations.push({text: (i + 1) + ' ' + m.replace('_', ' '), xref: 'x' + ax + ' domain', yref: 'y' + ax + ' domain',
-        x: 0, y: 1.12, showarrow: false, xanchor: 'left', font: {size: 11, color: col}});
+        x: 0, y: 1.14, showarrow: false, xanchor: 'left', font: {size: 13, color: col}});
     });
     return {data: data, layout: layout};
   }
@@ -634,10 +902,12 @@ _JS = r"""
       '<canvas class="stick" width="420" height="460"></canvas><div class="eps-now"></div>' +
       '<p class="note">muscle (thick) coloured by |ε| / its limit: <span class="legend-bar"></span> 0 → 100 %+; ' +
       'tendon thin; dots: attachment and via points.</p>' +
-      '<h4>Length change ε with the McKibben limits (solid red; dotted: less the study margins)</h4>' +
+      '<p class="note">muscles: ' + D.muscles.map((m, i) => (i + 1) + ' ' + m.replace('_', ' ')).join(', ') + '</p>' +
+      '<h4>Length change ε with the McKibben limits (solid red; dotted: less the study margins); mean, 10–90 % band ' +
+      'and, black, the wearers who contract and stretch each muscle most (its margin)</h4>' +
       '<div class="plot curves-eps"></div><h4>Velocity of length change (walking solid, running dashed; ' +
       'mean and 10–90 % band)</h4><div class="plot curves-vel"></div>' +
-      '<h4>Margins per muscle</h4>' + v.margins_html + '<h4>Fit per wearer</h4>' + v.fit_html;
+      '<h4>Margins per muscle</h4><div class="scroll-x">' + v.margins_html + '</div><h4>Fit per wearer</h4>' + v.fit_html;
     el.querySelector('.close').addEventListener('click', () => select(key, true));
     return el;
   }
@@ -708,7 +978,17 @@ _JS = r"""
         s.points[frame][m].forEach(p => dot(p, 2.5, D.muscle_colors[m]));
       }
       [L.hip, L.knee, L.ankle].forEach(j => dot(j[frame], 4.5, '#fff', '#333'));
-      ctx.fillStyle = '#333'; ctx.font = '13px sans-serif';
+      ctx.font = 'bold 13px sans-serif';
+      for (let m = 0; m < 6; m++) {            // each muscle's number beside the middle of its path
+        const pts = s.points[frame][m], mid = pts[Math.floor((pts.length - 1) / 2)], nxt = pts[Math.floor((pts.length - 1) / 2) + 1] || mid;
+        const px = (mid[0] + nxt[0]) / 2, pz = (mid[1] + nxt[1]) / 2;
+        ctx.fillStyle = D.muscle_colors[m]; ctx.fillText(String(m + 1), X([px, pz]) + 7, Z([px, pz]) + 4);
+      }
+      const x0 = 10, y0 = H - 14, bar = 100 * k;    // a 100 mm scale bar
+      ctx.strokeStyle = '#333'; ctx.lineWidth = 2; ctx.beginPath(); ctx.moveTo(x0, y0); ctx.lineTo(x0 + bar, y0);
+      ctx.moveTo(x0, y0 - 4); ctx.lineTo(x0, y0 + 4); ctx.moveTo(x0 + bar, y0 - 4); ctx.lineTo(x0 + bar, y0 + 4); ctx.stroke();
+      ctx.fillStyle = '#333'; ctx.font = '12px sans-serif'; ctx.fillText('100 mm', x0 + bar + 6, y0 + 4);
+      ctx.font = '13px sans-serif';
       const a = D.angles_deg[gait][frame];
       ctx.fillText(gait + ' ' + D.frame_phase[gait][frame].toFixed(0) + ' % — hip ' + a[0].toFixed(0) + '°, knee ' +
         a[1].toFixed(0) + '°, ankle ' + a[2].toFixed(0) + '°', 8, 18);

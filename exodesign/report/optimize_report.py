@@ -26,6 +26,7 @@ from ..optimize.run_folder import is_run_design_file, is_run_figure_file, write_
 from ..optimize.storage import SEED_DERIVATION, stored_url
 from ..optimize.pareto import hypervolume_history
 from .html_report import write_report_html
+from .built_text import outside_text, sized_for_text, source_text, tendon_text
 from .markdown import fmt_mm, fmt_num, fmt_pct, md_table, objective_header, objective_text, save_fig
 from .output import package_versions
 from .pneumatics_report import pneumatics_markdown, pressure_figure, template_gaits
@@ -314,48 +315,6 @@ def _verdict_metadata(v) -> dict | None:
     return out
 
 
-def _tendon_text(tendon: str) -> str:
-    return ("set on each wearer standing, l* = L(0) − l0·(1 + ε0)" if tendon == "standing" else
-            "fixed: one tendon length per muscle for every wearer" if tendon == "fixed" else tendon)
-
-
-def _source_text(b) -> str:
-    """The built design's geometry and the search trial it came from, in words."""
-    return (f"{b['source']} (search trial {b['trial']}, polished with COBYLA)" if b["polished"] else
-            f"{b['source']} as searched")
-
-
-def _sized_for_text(b) -> str:
-    """Whose wearers the built design's rest lengths (and objectives) were sized for, in words."""
-    if b["sized_for_m"] is None:
-        return "the searched wearers"
-    lo, hi = (100 * h for h in b["sized_for_m"])
-    if b["population"] == "binned":
-        return f"the searched wearers of {lo:.1f}–{hi:.1f} cm, binned by height, as `sizes.csv`"
-    return f"the searched population rescaled to every grid height of {lo:.1f}–{hi:.1f} cm, as `sizes.csv`"
-
-
-def _outside_text(w) -> str:
-    """The wearers outside a range (:func:`results.outside_range`) in words: who belongs to other sizes,
-    who to no size and why; "" when none is outside."""
-    if w is None or not w["outside"]:
-        return ""
-    parts = []
-    if w["other_sizes"]:
-        parts.append(f"{w['other_sizes']} belong{'s' if w['other_sizes'] == 1 else ''} to other sizes")
-    if w["no_size"]:
-        why = []
-        lo, hi = (100 * h for h in (w["chart_heights_m"] or (float("nan"), float("nan"))))
-        if w["below_chart"]:
-            why.append(f"{w['below_chart']} shorter than {lo:g} cm, the size chart's lowest height")
-        if w["above_chart"]:
-            why.append(f"{w['above_chart']} taller than {hi:g} cm, its highest")
-        if w["in_chart_no_size"]:
-            why.append(f"{w['in_chart_no_size']} inside the chart's {lo:g}–{hi:g} cm but in no size's height range")
-        parts.append(f"{w['no_size']} to no size — " + "; ".join(why))
-    return f"{w['outside']} outside it: " + ", ".join(parts)
-
-
 def _build_this_md(study, problem, v, run_dir: Path) -> str:
     """The report's first section: what to build, for which heights, and how well it fits."""
     a = v["answer"]
@@ -365,17 +324,17 @@ def _build_this_md(study, problem, v, run_dir: Path) -> str:
            f"wearers **{100 * a.height_range_m[0]:.1f}–{100 * a.height_range_m[1]:.1f} cm**"
            + (f" (size {a.size_number} of the size chart)" if a.size_number is not None else ""))
     b = v["built"]
-    s += (f"Build **`designs/recommended.yaml`** for {rng}: the geometry of {_source_text(b)}, tendons "
-          f"{_tendon_text(d.tendon)}. Why this design: {a.reason}.\n\n")
-    s += (f"Its objectives over the wearers its rest lengths were sized for ({_sized_for_text(b)}): "
+    s += (f"Build **`designs/recommended.yaml`** for {rng}: the geometry of {source_text(b)}, tendons "
+          f"{tendon_text(d.tendon)}. Why this design: {a.reason}.\n\n")
+    s += (f"Its objectives over the wearers its rest lengths were sized for ({sized_for_text(b)}): "
           + ", ".join(f"`{o}` **{P.objective_with_unit(o, val)}**" for o, val in b["objectives"].items())
           + ". Its attachment coordinates per size: *Result*.\n\n")
     se = v["search"]
-    out = _outside_text(b["wearers"]["searched"])
+    out = outside_text(b["wearers"]["searched"])
     line = [f"It fits **{se['fits']} of {se['of']}** searched wearers in its range" + (f" ({out})" if out else "")]
     h = v["holdout"]
     if h is not None:
-        out = _outside_text(b["wearers"]["held_out"])
+        out = outside_text(b["wearers"]["held_out"])
         line.append(f"**{h['fits']} of {h['of']}** held-out wearers in its range, whom the search never saw "
                     f"({study.holdout.share:.0%} of the population, stratified by dataset and height"
                     + (f"; {out}" if out else "") + ")")
@@ -633,12 +592,12 @@ def _built_md(problem, a, table, rec) -> str:
     scale = (f"each scaled by the wearer's height / {href:.2f} cm" if scalings == {("height", "height")} else
              "each scaled with the wearer's height as the file's `along_scaling` / `offset_scaling` say")
     s += (f"Coordinates as the design files hold them: along the segment and perpendicular to it (offset), in mm at "
-          f"the reference height {href:.2f} cm, {scale}; rest lengths in mm; tendons {_tendon_text(b['tendon'])}"
+          f"the reference height {href:.2f} cm, {scale}; rest lengths in mm; tendons {tendon_text(b['tendon'])}"
           + (" (ε0 per muscle)" if b["tendon"] == "standing" else "") + ".\n\n")
     sizes = list(chart.sizes) if chart is not None else []
     if b["size"] is None:
-        s += (f"#### `designs/recommended.yaml` — every height of the population\n\nGeometry of {_source_text(b)}, "
-              f"lengths sized for {_sized_for_text(b)}; no size of the chart serves the reference height.\n\n")
+        s += (f"#### `designs/recommended.yaml` — every height of the population\n\nGeometry of {source_text(b)}, "
+              f"lengths sized for {sized_for_text(b)}; no size of the chart serves the reference height.\n\n")
         s += _size_table(b["muscles"], b["tendon"]) + "\n"
         if sizes:
             s += ("The size chart's sizes, each with its own geometry and lengths (no design file of their own in this "
@@ -651,7 +610,7 @@ def _built_md(problem, a, table, rec) -> str:
         mine = z.number == b["size"]
         s += f"#### Size {z.number} — {lo:.1f}–{hi:.1f} cm" + (" — `designs/recommended.yaml`" if mine else "") + "\n\n"
         if mine:
-            s += f"Geometry of {_source_text(b)}, lengths sized for {_sized_for_text(b)}.\n\n"
+            s += f"Geometry of {source_text(b)}, lengths sized for {sized_for_text(b)}.\n\n"
             s += _size_table(b["muscles"], b["tendon"]) + "\n"
         elif z.design is not None:
             s += (f"Geometry of {z.candidate_name}, lengths sized for {100 * z.sized_on_m[0]:.1f}–"
@@ -670,7 +629,7 @@ def _built_md(problem, a, table, rec) -> str:
           f"height), with search trial {n}'s as searched{' (before polishing)' if b['polished'] else ''}:\n\n")
     s += md_table(["variable", "base [mm]", "built [mm]", "Δ built − base [mm]", "bounds [mm]", "",
                    f"trial {n} as searched [mm]"], rows) + "\n"
-    s += (f"Objectives of the built design over the wearers its rest lengths were sized for ({_sized_for_text(b)}), "
+    s += (f"Objectives of the built design over the wearers its rest lengths were sized for ({sized_for_text(b)}), "
           f"and of search trial {n} as searched (sized on the searched wearers):\n\n")
     s += md_table(["objective", "built design", f"trial {n} as searched"],
                   [[f"`{o}`", P.objective_with_unit(o, b["objectives"][o]),
@@ -856,7 +815,7 @@ def _report_md(study, problem, table, sets, least, ev, row_of, rec, hv, check, m
                   + [h for h, _, _ in cols], rows) + "\n"
     if built is not None:
         s += (f"The built design's values: the evaluation that sized its rest lengths, over "
-              f"{_sized_for_text(built)}; its fit on the searched wearers in its range is in *Build this*.\n\n")
+              f"{sized_for_text(built)}; its fit on the searched wearers in its range is in *Build this*.\n\n")
     binding = [r["constraint"] for _, r in summ.iterrows() if r["n_violating"] > 0]
     if binding:
         s += "Constraints violated by some trial: " + ", ".join(f"`{b}`" for b in binding) + ".\n\n"

@@ -325,7 +325,7 @@ def test_outside_range_tells_other_sizes_from_no_size():
     from types import SimpleNamespace as NS
 
     from exodesign.optimize.results import outside_range
-    from exodesign.report.optimize_report import _outside_text
+    from exodesign.report.built_text import outside_text as _outside_text
 
     chart = NS(heights_m=DEFAULT_HEIGHTS_M,
                sizes=[NS(height_range_m=(1.50, 1.60)), NS(height_range_m=(1.625, 1.75)), NS(height_range_m=(1.80, 1.95))])

@@ -104,9 +104,7 @@ def test_a_click_selects_a_design_everywhere(report, run):
     assert before["curveKeys"] == ["recommended"] and before["row"] == ["recommended"]
     assert len(before["limits"]) == 6                     # every muscle: ε = −25 % and +4 % (the 20 mm muscle)
     assert all(v == [-25.0, 4.0] for v in before["limits"])
-    rec = str(run.meta["recommended"]["trial"])
-    r.page.locator("#front-0").scroll_into_view_if_needed()
-    points = [p for p in r.js(PARETO_POINTS) if p["key"] not in ("recommended", rec)]
+    points = [p for p in _plot_points(r, "front-0") if p["key"] != "recommended"]
     best = max(points, key=lambda p: p["d"])
     assert best["d"] > 8                                     # a point one can click alone
     r.page.mouse.click(best["x"], best["y"])
@@ -125,6 +123,43 @@ def test_a_click_selects_a_design_everywhere(report, run):
     both = _state(r)
     assert both["compare"] == f"{best['key']},recommended" and both["columns"] == 2
     assert both["trial"] == best["key"]
+
+
+#: Plotly reads two clicks within ``doubleClickDelay`` (300 ms) as a double-click (which resets the
+#: axes and selects nothing): the clicks of a test are spaced by more.
+DOUBLE_CLICK_GAP_MS = 350
+
+
+def _plot_points(r, plot_id):
+    """The design points of one front plot, scrolled into view, in page pixels (``PARETO_POINTS``)."""
+    r.page.locator(f"#{plot_id}").scroll_into_view_if_needed()
+    return [p for p in r.js(PARETO_POINTS) if p["id"] == plot_id]
+
+
+def test_a_click_on_every_design_point_selects_it(report, run):
+    """A real mouse click on each Pareto point and on the built design's star, in every 2-D front,
+    selects that design (or one drawn at the same pixel): never a faded trial, never nothing."""
+    r = report
+    n_plots = r.js("document.querySelectorAll('.front.js-plotly-plot').length")
+    assert n_plots >= 1
+    keys_seen, alone_somewhere = set(), set()
+    for i in range(n_plots):
+        pts = _plot_points(r, f"front-{i}")
+        assert any(p["key"] == "recommended" for p in pts)              # the star is a design point
+        for p in pts:
+            same_pixel = {q["key"] for q in pts if abs(q["x"] - p["x"]) < 1 and abs(q["y"] - p["y"]) < 1}
+            if same_pixel == {p["key"]}:
+                alone_somewhere.add(p["key"])
+            r.js("document.body.dataset.selectedDesign = ''")
+            r.page.wait_for_timeout(DOUBLE_CLICK_GAP_MS)        # two clicks: not one double-click
+            r.page.mouse.click(p["x"], p["y"])
+            r.page.wait_for_function("document.body.dataset.selectedDesign !== ''", timeout=5000)
+            got = r.js("document.body.dataset.selectedDesign")
+            assert got in same_pixel, (f"front-{i}", p, got)
+            keys_seen.add(got)
+    both = {str(int(n)) for n in pd.read_csv(run.folder / "pareto_both.csv")["number"]}
+    assert "recommended" in alone_somewhere and len(alone_somewhere & both) >= 2
+    assert alone_somewhere <= keys_seen            # a design drawn alone in some plot is selected there
 
 
 def test_the_stick_figure_is_animated(report, run):
