@@ -6,13 +6,16 @@
 Each repeat opens the page in a fresh offline browser context (every request but the page's own
 aborted) and reads:
 
+* ``first_paint_s`` — navigation start → the first contentful paint (the header and the "Build
+  this" card, plain HTML ahead of every script);
 * ``interactive_s`` — navigation start → the page's ``exo-ready`` mark: plotly.js parsed, the 2-D
   fronts, hypervolume, table and the selected design's column drawn, clicks wired;
 * ``click_s`` — a click on a Pareto-table row → the new design's column drawn;
 * ``all_views_s`` — scrolling to the 3-D front and the parallel coordinates (WebGL, drawn when
   shown) → both drawn.
 
-Target for the default study's 5,000-trial run: ≤ 8 MB and interactive in ≤ 3 s on 2 cores.
+Target for the default study's 5,000-trial run: ≤ 8 MB, first paint ≤ 1 s and interactive in ≤ 3 s
+on 2 cores.
 """
 from __future__ import annotations
 
@@ -49,6 +52,7 @@ def measure(page_path: Path, chromium: str, repeat: int) -> dict:
             page.wait_for_function("document.body.dataset.ready === '1'", timeout=120_000)
             wall = time.perf_counter() - t0
             marks = page.evaluate("Object.fromEntries(performance.getEntriesByType('mark').map(m => [m.name, m.startTime]))")
+            fcp = page.evaluate("(performance.getEntriesByName('first-contentful-paint')[0] || {startTime: NaN}).startTime")
             rows = page.locator("#pareto-table tbody tr")
             click = None
             if rows.count() > 1:
@@ -63,12 +67,14 @@ def measure(page_path: Path, chromium: str, repeat: int) -> dict:
                     page.locator(f"#{el}").scroll_into_view_if_needed()
                     page.wait_for_function(f"document.getElementById('{el}').dataset.drawn === '1'", timeout=120_000)
             all_views = time.perf_counter() - t2
-            runs.append({"interactive_s": marks.get("exo-ready", float("nan")) / 1000.0, "wall_to_ready_s": wall,
+            runs.append({"first_paint_s": fcp / 1000.0,
+                         "interactive_s": marks.get("exo-ready", float("nan")) / 1000.0, "wall_to_ready_s": wall,
                          "script_start_s": marks.get("exo-start", float("nan")) / 1000.0, "click_s": click,
                          "webgl_views_s": all_views, "console_errors": errors})
             ctx.close()
         browser.close()
     return {"runs": runs,
+            "first_paint_s_median": statistics.median(r["first_paint_s"] for r in runs),
             "interactive_s_median": statistics.median(r["interactive_s"] for r in runs),
             "interactive_s_max": max(r["interactive_s"] for r in runs)}
 

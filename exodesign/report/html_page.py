@@ -3,8 +3,11 @@ HTML file, Plotly's JavaScript embedded (``plotly.offline.get_plotlyjs``, no net
 numbers in ``<script type="application/json">`` elements, the shared style."""
 from __future__ import annotations
 
+import base64
+import gzip
 import html
 import json
+import re
 
 import numpy as np
 
@@ -55,15 +58,53 @@ def script_json(obj) -> str:
     return json.dumps(obj, separators=(",", ":"), allow_nan=False).replace("</", "<\\/")
 
 
+#: The ``type`` of a packed data block: gzip-compressed JSON, base64-encoded.
+PACKED_TYPE = "application/gzip+base64"
+
+#: JavaScript of a packed page: ``exoUnpack(id)`` → a Promise of the block's parsed JSON.
+UNPACK_JS = """
+async function exoUnpack(id) {
+  const text = document.getElementById(id).textContent.trim();
+  const bytes = Uint8Array.from(atob(text), c => c.charCodeAt(0));
+  const stream = new Blob([bytes]).stream().pipeThrough(new DecompressionStream('gzip'));
+  return JSON.parse(await new Response(stream).text());
+}
+"""
+
+
+def packed_json(obj) -> str:
+    """``obj`` as JSON, gzip-compressed (no time stamp: the same bytes for the same data) and
+    base64-encoded, for a ``<script type="application/gzip+base64">`` element."""
+    raw = json.dumps(obj, separators=(",", ":"), allow_nan=False).encode()
+    return base64.b64encode(gzip.compress(raw, compresslevel=9, mtime=0)).decode("ascii")
+
+
+def page_blocks(page: str) -> dict:
+    """{id: parsed JSON} of every data block of a page :func:`html_page` wrote (packed or not)."""
+    out = {}
+    for kind, key, text in re.findall(r'<script type="(application/json|application/gzip\+base64)" id="([^"]+)">(.*?)</script>',
+                                      page, re.S):
+        out[html.unescape(key)] = (json.loads(text) if kind == "application/json" else
+                                   json.loads(gzip.decompress(base64.b64decode(text))))
+    return out
+
+
 def html_page(title: str, body: str, *, css: str = "", data: dict | None = None, script: str = "",
-              body_attrs: str = "") -> str:
+              body_attrs: str = "", packed: bool = False) -> str:
     """The whole page: ``title`` (escaped here), ``body`` (HTML), the style (:data:`BASE_CSS` and
     ``css``), each ``data`` item as ``<script type="application/json" id=key>``, plotly.js and the
-    page's ``script`` last: the body's HTML is parsed, and can be painted, before any script runs."""
+    page's ``script`` last: the body's HTML is parsed, and can be painted, before any script runs.
+    ``packed``: the data blocks as :func:`packed_json` (a few times smaller), which the page's
+    script reads with ``await exoUnpack(id)`` (:data:`UNPACK_JS`, defined ahead of it)."""
     from plotly.offline import get_plotlyjs
 
-    blocks = "".join(f'<script type="application/json" id="{html.escape(k)}">{script_json(v)}</script>\n'
-                     for k, v in (data or {}).items())
+    if packed:
+        blocks = "".join(f'<script type="{PACKED_TYPE}" id="{html.escape(k)}">{packed_json(v)}</script>\n'
+                         for k, v in (data or {}).items())
+        script = UNPACK_JS + script
+    else:
+        blocks = "".join(f'<script type="application/json" id="{html.escape(k)}">{script_json(v)}</script>\n'
+                         for k, v in (data or {}).items())
     return f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>{html.escape(title)}</title>
 <meta name="viewport" content="width=device-width, initial-scale=1">

@@ -458,15 +458,8 @@ def _summary_html(analysis) -> str:
     built = a.verdict["built"] if a.verdict is not None else None
     if rec is not None:
         if rec["feasible"] and built is not None:
-            rng = built["height_range_m"]
-            s += (f" Recommended: <b><code>{built['design_file']}</code></b>, the geometry of {built['source']} "
-                  f"(search trial {built['trial']})"
-                  + (f", size {built['size']} for {100 * rng[0]:.1f}–{100 * rng[1]:.1f} cm" if rng else
-                     ", for every height of the population")
-                  + "; its objectives over the wearers its rest lengths were sized for: "
-                  + ", ".join(f"{html.escape(DISPLAY[o][2])} <b>{objective_text(o, v)}</b>"
-                              for o, v in built["objectives"].items())
-                  + ". The fronts plot trials: their star is its search trial as searched.")
+            s += (f" Recommended: <b><code>{built['design_file']}</code></b>, the geometry of search trial "
+                  f"{built['trial']}: <a href='#build'>Build this</a>, below.")
         elif rec["feasible"]:
             s += f" Recommended: the geometry of <b>trial {rec['trial']}</b>."
         else:
@@ -619,7 +612,7 @@ front after each generation, in the minimised form, up to the reference point of
 <div id='columns'></div></section>
 """
     return html_page(f"exodesign — {a.study.name}", body, css=_CSS, data={"exo-data": data, "exo-figures": figures},
-                     script=_JS, body_attrs='data-selected-trial="" data-ready="0"')
+                     script=_JS, body_attrs='data-selected-trial="" data-ready="0"', packed=True)
 
 
 def write_report_html(run_dir, analysis, views) -> str:
@@ -646,17 +639,17 @@ tr.brushed-out{display:none}
 .col h3{font-size:1em;margin:.3em 0} .col .close{float:right;cursor:pointer;border:none;background:none;font-size:1.1em}
 .cmd{font-family:ui-monospace,Menlo,Consolas,monospace;font-size:.8em;background:#f3f3f3;padding:4px;display:block;
  word-break:break-all;user-select:all}
-canvas.stick{width:100%;max-width:420px;height:auto;border:1px solid #eee;display:block}
+canvas.stick{width:100%;max-width:420px;height:auto;border:1px solid #eee;display:block;box-sizing:border-box}
 .eps-now{font-size:.8em} .scroll{max-height:260px;overflow:auto} .legend-bar{height:8px;width:200px;
  background:linear-gradient(90deg,#2ca02c,#e6c700 75%,#d62728);display:inline-block;vertical-align:middle}
 """
 
 _JS = r"""
-(function () {
+(async function () {
   'use strict';
   performance.mark('exo-start');
-  const D = JSON.parse(document.getElementById('exo-data').textContent);
-  const FIG = JSON.parse(document.getElementById('exo-figures').textContent);
+  const [D, FIG] = await Promise.all([exoUnpack('exo-data'), exoUnpack('exo-figures')]);
+  window.EXO = {D: D, FIG: FIG};
   performance.mark('exo-parsed');
   const CFG = {displaylogo: false, responsive: true};
   const body = document.body;
@@ -766,8 +759,8 @@ _JS = r"""
       ' drawn trials inside the brushes';
     fronts.forEach(brushFront);
   }
-  function brushFront(f) {
-    if (!f.gd.data) return;
+  function brushFront(f) {          // 2-D fronts: the Pareto points outside the brushes faded
+    if (!f.gd.data || f.three) return;
     const t = f.gd.data[2], idx = pass === null ? null : t.text.map((n, i) => pass.has(n) ? i : -1).filter(i => i >= 0);
     Plotly.restyle(f.gd, {selectedpoints: [idx], 'unselected.marker.opacity': 0.12}, [2]);
   }
@@ -918,6 +911,7 @@ _JS = r"""
       have[k].querySelectorAll('.js-plotly-plot').forEach(gd => Plotly.purge(gd)); have[k].remove();
     });
     cols.style.gridTemplateColumns = 'repeat(' + Math.max(selected.length, 1) + ', minmax(0, 1fr))';
+    const laid = [];
     selected.forEach((key, slot) => {
       let el = have[key];
       const fresh = !el;
@@ -927,10 +921,16 @@ _JS = r"""
       el.querySelector('.close').style.display = selected.length > 1 ? '' : 'none';
       if (fresh) {
         const v = D.designs[key], ce = curveFigure(v, 'eps'), cv = curveFigure(v, 'vel');
-        Plotly.newPlot(el.querySelector('.curves-eps'), ce.data, ce.layout, CFG);
-        Plotly.newPlot(el.querySelector('.curves-vel'), cv.data, cv.layout, CFG);
-      } else Plotly.Plots.resize(el.querySelector('.curves-eps')).then(() => Plotly.Plots.resize(el.querySelector('.curves-vel')));
+        laid.push(Plotly.newPlot(el.querySelector('.curves-eps'), ce.data, ce.layout, CFG));
+        laid.push(Plotly.newPlot(el.querySelector('.curves-vel'), cv.data, cv.layout, CFG));
+      } else {
+        laid.push(Plotly.Plots.resize(el.querySelector('.curves-eps')));
+        laid.push(Plotly.Plots.resize(el.querySelector('.curves-vel')));
+      }
     });
+    const shown = selected.join(',');
+    body.dataset.columnsLaid = '';
+    Promise.all(laid).then(() => { if (selected.join(',') === shown) body.dataset.columnsLaid = shown; });
     draw();
   }
 

@@ -32,6 +32,13 @@ from .size_chart import SHORT, fmt_cm
 SWEEP_HTML = "sweep.html"
 #: Colours of the muscles (as the sweep's figures) and of the sizes.
 COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b")
+#: Colours of the torque actions: another family than the muscles'.
+TORQUE_COLORS = ("#17becf", "#bcbd22", "#e377c2", "#7f7f7f", "#393b79", "#637939")
+
+
+def limit_pct(v) -> str:
+    """A limit (fraction) as a percentage with every digit it has (1.5 %, 25 %, 3.75 %)."""
+    return f"{100.0 * float(v):.6g} %"
 
 
 def fixed_value_text(check, k, c) -> str:
@@ -42,7 +49,7 @@ def fixed_value_text(check, k, c) -> str:
     if fam in ("contraction", "stretch"):
         m = MUSCLE_NAMES.index(name)
         lim = (check.contraction_limit if fam == "contraction" else check.stretch_limit)[m]
-        return f"{fmt_pct(v + lim)} > {fmt_pct(lim, 0)}"
+        return f"{fmt_pct(v + lim, 2)} > {limit_pct(lim)}"
     if fam == "tendon_min":
         return f"shortest tendon {fmt_mm(check.tendon_bounds_m[0] - v)} mm < {fmt_mm(check.tendon_bounds_m[0], 0)} mm"
     if fam == "tendon_max":
@@ -86,7 +93,9 @@ def _fronts(result) -> list[dict]:
                 "x": rounded(DISPLAY[a][0] * sub[P.OBJECTIVE_COLUMNS[a]].to_numpy(float), 6),
                 "y": rounded(DISPLAY[b][0] * sub[P.OBJECTIVE_COLUMNS[b]].to_numpy(float), 6),
                 "text": [f"{r.label} trial {int(n)}" + (" ★ recommended" if s else "") for n, s in zip(number, star)],
-                "hovertemplate": "%{text}<br>%{x}, %{y}<extra></extra>",
+                "customdata": [f"{r.label}/designs/both_{int(n)}.yaml" for n in number],
+                "hovertemplate": ("%{text}<br>" + DISPLAY[a][2] + ": %{x}<br>" + DISPLAY[b][2]
+                                  + ": %{y}<br>(click: its design file)<extra></extra>"),
                 "marker": {"color": col, "size": [18 if s else 9 for s in star],
                            "symbol": ["star" if s else "circle" for s in star], "line": {"width": 1, "color": "#333"}}})
         figs.append({"dims": [a, b], "data": data,
@@ -272,7 +281,9 @@ def _fixed_figures(check) -> dict:
     torque = [c for c in check.constraint_names if c.startswith("torque.")]
     for q, c in enumerate(torque):
         data.append({"type": "scatter", "mode": "lines", "x": rounded(h, 2), "y": rounded(check.torque_ratio[:, q], 4),
-                     "name": c.removeprefix("torque."), "line": {"width": 1.5}, "xaxis": "x4", "yaxis": "y4",
+                     "name": "torque " + c.removeprefix("torque."),
+                     "line": {"width": 2, "dash": "dash", "color": TORQUE_COLORS[q % len(TORQUE_COLORS)]},
+                     "xaxis": "x4", "yaxis": "y4",
                      "hovertemplate": c + " %{x} cm: %{y}<extra></extra>"})
     if torque:
         data.append({"type": "scatter", "mode": "lines", "x": [float(h[0]), float(h[-1])], "y": [1.0, 1.0],
@@ -320,6 +331,47 @@ def _fixed_html(result) -> str:
     return s
 
 
+def _fronts_html(result, fronts) -> str:
+    """The fronts' plots, or what the sweep found instead when a height (or every height) has none."""
+    none = [r for r in result.runs if r.status != "skipped" and not (r.pareto is not None and len(r.pareto))]
+    s = ""
+    if none:
+        s = ("<p class='note' id='fronts-missing'>No feasible design at " + ", ".join(f"{fmt_cm(r.height_m)} cm"
+             f" ({r.n_feasible} of {r.n_trials} trials feasible)" for r in none) + ": "
+             + ("no front to plot at all." if len(none) == len([r for r in result.runs if r.status != "skipped"])
+                else "those heights are not drawn.") + "</p>")
+    if not any(len(t["x"]) for f in fronts for t in f["data"]):
+        return s + "<p id='fronts-empty'><b>Nothing to plot</b>: no height of this sweep has a feasible design.</p>"
+    return s + ("<div class='grid'>" + "".join(f"<div class='plot front' id='front-{i}'></div>" for i in range(len(fronts)))
+                + "</div>")
+
+
+def _coverage_notes(result) -> str:
+    """Why a size can cover a height whose own search found nothing feasible, and why the one
+    fixed design fits a narrower range than the sizes."""
+    notes = []
+    empty = {round(100 * r.height_m, 2): r for r in result.runs if r.status != "skipped" and not r.n_feasible}
+    for rule, ch in (result.charts or {}).items():
+        for z in ch.sizes:
+            inside = [h for h in empty if 100 * z.height_range_m[0] - 1e-6 <= h <= 100 * z.height_range_m[1] + 1e-6]
+            if inside:
+                notes.append(f"{html.escape(rule)} size {z.number} covers {', '.join(f'{h:g}' for h in inside)} cm, where "
+                             f"that height's own search found no feasible trial: the size chart re-sizes the rest "
+                             f"lengths of geometries found at other heights ({html.escape(z.candidate_name)}) for the "
+                             "size's whole range, which the search of one height, with its own budget, did not reach.")
+    fixed, info = result.fixed, result.fixed_info or {}
+    rng = info.get("feasible_range_m")
+    if fixed is not None and result.charts:
+        spans = [z.height_range_m for ch in result.charts.values() for z in ch.sizes]
+        if spans:
+            lo, hi = min(a for a, _ in spans), max(b for _, b in spans)
+            said = "at no height" if rng is None else f"from {fmt_cm(rng[0])} to {fmt_cm(rng[1])} cm"
+            notes.append(f"The sizes together cover {fmt_cm(lo)}–{fmt_cm(hi)} cm with rest lengths re-sized for each "
+                         f"size's range; the one fixed design below keeps its own rest lengths at every height and "
+                         f"is feasible {said}: the two answer different questions and need not agree.")
+    return "".join(f"<p class='note coverage'>{n}</p>" for n in notes)
+
+
 # ---- the page --------------------------------------------------------------------------------------------
 def render_sweep_html(result, design_files: dict | None = None) -> str:
     """The page's HTML. ``design_files``: tendon rule → size number → file name in the sweep folder."""
@@ -343,10 +395,11 @@ Objectives in display units, heights in cm, length changes in % of rest length, 
 <section id='fronts'><h2>The front of each height</h2><p class='note'>Each height's <code>both</code> Pareto set
 (<code>sweep_pareto.csv</code>), one colour per height; ★ the height's recommended design. A legend click hides a
 height, a double click shows it alone.</p>
-<div class='grid'>{''.join(f"<div class='plot front' id='front-{i}'></div>" for i in range(len(fronts)))}</div></section>
+<p id='front-link' class='note' role='status'></p>
+{_fronts_html(result, fronts)}</section>
 <section id='sizes'><h2>Size chart</h2><p class='note'>Which height range each size covers (grey hatched: no
 candidate serves it), and why it ends there.</p>
-{"<div class='plot' id='size-chart'></div>" if figures["sizes"] else ""}{_sizes_html(result, design_files)}</section>
+{"<div class='plot' id='size-chart'></div>" if figures["sizes"] else ""}{_sizes_html(result, design_files)}{_coverage_notes(result)}</section>
 <section id='fixed'><h2>One design across heights (rest lengths fixed)</h2>{_fixed_html(result)}
 {"<h3>Which limit fails at which height</h3><div class='plot' id='fixed-fails'></div><h3>Against height (shaded: infeasible; dotted: limits)</h3><div class='plot' id='fixed-curves'></div>" if result.fixed is not None else ""}
 </section>
@@ -375,7 +428,22 @@ _JS = r"""
     const el = document.getElementById(id);
     if (el && f) plots.push(Plotly.newPlot(el, f.data, f.layout, CFG).then(() => { el.dataset.drawn = '1'; }));
   }
-  FIG.fronts.forEach((f, i) => draw('front-' + i, f));
+  FIG.fronts.forEach((f, i) => {
+    draw('front-' + i, f);
+    const el = document.getElementById('front-' + i);
+    if (el) el.on('plotly_click', ev => {          // a point → its height's design file and report
+      const p = ev.points && ev.points[0];
+      if (!p || p.customdata == null) return;
+      const file = String(p.customdata), dir = file.split('/')[0];
+      const said = document.getElementById('front-link');
+      said.innerHTML = '';
+      [[file, file], [dir + '/report.html', dir + '/report.html']].forEach(([href, text], k) => {
+        if (k) said.append(', ');
+        const a = document.createElement('a'); a.href = href; a.textContent = text; said.append(a);
+      });
+      document.body.dataset.frontLink = file;
+    });
+  });
   draw('size-chart', FIG.sizes);
   draw('fixed-fails', FIG.fails);
   draw('fixed-curves', FIG.curves);

@@ -18,7 +18,7 @@ from exodesign.files import jsonable
 from exodesign.geometry import MUSCLE_NAMES, Design
 from exodesign.optimize.pareto import OBJECTIVE_COLUMNS
 from exodesign.optimize.setup import build_problem
-from exodesign.report.html_page import rounded
+from exodesign.report.html_page import page_blocks, rounded
 from exodesign.report.markdown import DISPLAY, objective_text
 from exodesign.runs import report_run
 from exodesign.sizes import DEFAULT_HEIGHTS_M
@@ -261,8 +261,7 @@ def test_wearer_counts_say_who_belongs_to_no_size(one):
 
 def _page(folder) -> tuple[dict, str]:
     page = (folder / "report.html").read_text()
-    m = re.search(r'<script type="application/json" id="exo-data">(.*?)</script>', page, re.S)
-    return json.loads(m.group(1)), page
+    return page_blocks(page)["exo-data"], page
 
 
 @pytest.mark.slow
@@ -291,19 +290,25 @@ def test_report_html_states_the_built_designs_numbers(one):
         assert mm == f"{1000 * mu.rest_length:.1f}"
     # the summary names the file and the built objectives
     summary = page.split("<header>")[1].split("</header>")[0]
-    assert "designs/recommended.yaml" in summary
+    assert "designs/recommended.yaml" in summary and "href='#build'" in summary
+    card = page.split("<section id='build'")[1].split("</section>")[0]
+    assert "href='designs/recommended.yaml'" in card
     for o in problem.objective_names:
-        assert f"<b>{objective_text(o, b['objectives'][o])}</b>" in summary
-    # the fronts plot trials: the star (and the selection's circle) is its search trial, named as such
+        assert f">{objective_text(o, b['objectives'][o])}</span></b>" in card
+    # the fronts draw the built design's star (and the selection's circle) at its own objectives, and
+    # ring its search trial where the search put it, each named as such
     trial = next(r for r in _rows(folder / "pareto_both.csv") if int(r["number"]) == b["trial"])
     at = {o: rounded(DISPLAY[o][0] * float(trial[OBJECTIVE_COLUMNS[o]]), 6) for o in problem.objective_names}
-    assert v["front"] == [at[o] for o in problem.objective_names]
-    fig = json.loads(re.search(r'<script type="application/json" id="exo-figures">(.*?)</script>', page,
-                               re.S).group(1))
+    own = {o: rounded(DISPLAY[o][0] * b["objectives"][o], 6) for o in problem.objective_names}
+    assert v["front"] == [own[o] for o in problem.objective_names]
+    fig = page_blocks(page)["exo-figures"]
     for f in fig["fronts"]:
         star = next(t for t in f["data"] if t.get("customdata") == ["recommended"])
-        assert star["name"] == "recommended: its search trial, as searched" and star["text"] == [str(b["trial"])]
-        assert [star["x"][0], star["y"][0]] == [at[o] for o in f["dims"]]
+        assert star["name"] == "built design (recommended.yaml)"
+        assert [star["x"][0], star["y"][0]] == [own[o] for o in f["dims"]]
+        ring = next(t for t in f["data"] if t["name"] == f"its search trial {b['trial']}")
+        assert "customdata" not in ring and ring["hoverinfo"] == "skip"        # a click on it reaches the trial below
+        assert [ring["x"][0], ring["y"][0]] == [at[o] for o in f["dims"]]
     # fit counts: the built design's wearers, outside its range told apart
     c = v["fit_counts"]
     s, ho = b["wearers"]["searched"], b["wearers"]["held_out"]

@@ -153,7 +153,12 @@ def test_a_click_on_every_design_point_selects_it(report, run):
             r.js("document.body.dataset.selectedDesign = ''")
             r.page.wait_for_timeout(DOUBLE_CLICK_GAP_MS)        # two clicks: not one double-click
             r.page.mouse.click(p["x"], p["y"])
-            r.page.wait_for_function("document.body.dataset.selectedDesign !== ''", timeout=5000)
+            try:
+                r.page.wait_for_function("document.body.dataset.selectedDesign !== ''", timeout=5000)
+            except Exception as e:
+                raise AssertionError(f"a click on {p} in front-{i} selected nothing") from e
+            # the page has drawn the selection before the next click
+            r.page.wait_for_function("document.body.dataset.columnsLaid === document.body.dataset.compare", timeout=10_000)
             got = r.js("document.body.dataset.selectedDesign")
             assert got in same_pixel, (f"front-{i}", p, got)
             keys_seen.add(got)

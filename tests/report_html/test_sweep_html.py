@@ -37,6 +37,17 @@ def test_sweep_page(browser, sweep):
             assert len({t["color"] for t in traces}) == 3
             assert all(t["stars"] == 1 for t in traces)           # each height's recommended design
 
+        # a click on a front point names its height's design file (which exists) and report
+        r.page.locator("#front-0").scroll_into_view_if_needed()
+        at = r.js("""() => { const gd = document.getElementById('front-0'), L = gd._fullLayout, b = gd.getBoundingClientRect();
+            const t = gd.data[0]; return {x: b.left + L._size.l + L.xaxis.l2p(t.x[0]), y: b.top + L._size.t + L.yaxis.l2p(t.y[0]),
+            file: t.customdata[0]}; }""")
+        r.page.mouse.click(at["x"], at["y"])
+        r.page.wait_for_function("f => document.body.dataset.frontLink === f", arg=at["file"], timeout=5000)
+        assert (out / at["file"]).is_file()
+        links = r.js("Array.from(document.querySelectorAll('#front-link a')).map(a => a.getAttribute('href'))")
+        assert links == [at["file"], at["file"].split("/")[0] + "/report.html"]
+
         # the size chart: each size's height range as in sizes_<rule>.csv, and why it ends
         for rule in summary["size_charts"]:
             sizes = pd.read_csv(out / f"sizes_{rule}.csv")
@@ -65,6 +76,12 @@ def test_sweep_page(browser, sweep):
             want = [1 if c in str(f).split("; ") else 0 for f in fixed["fails"]]
             assert hm["z"][q] == want, c
         assert set(hm["y"]) == {c for f in fixed.loc[~fixed["feasible"], "fails"] for c in str(f).split("; ")}
+        # torque actions and muscles in different colour families
+        colors = r.js("""() => document.getElementById('fixed-curves').data.filter(t => t.showlegend !== false).map(
+            t => [t.name, t.line.color])""")
+        muscle = {c for n, c in colors if not n.startswith("torque ")}
+        torque = {c for n, c in colors if n.startswith("torque ")}
+        assert len(muscle) == 6 and torque and not muscle & torque
         verdict = r.js("document.getElementById('fixed-verdict').textContent")
         rng = summary["fixed_design"]["feasible_range_m"]
         assert f"Feasible from {100 * rng[0]:g} to {100 * rng[1]:g} cm" in verdict
