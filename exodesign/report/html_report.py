@@ -686,16 +686,17 @@ _JS = r"""
     return best !== null ? best : own;
   }
   function applyRange(f) {
-    if (!f.gd.data) return;
+    if (!f.ready) return;
     const R = f.ranges[whole ? 'whole' : 'zoom'];
     if (!R || R.some(r => !r)) return;
     if (f.three) Plotly.relayout(f.gd, {'scene.xaxis.range': R[0], 'scene.yaxis.range': R[1], 'scene.zaxis.range': R[2]});
     else Plotly.relayout(f.gd, {'xaxis.range': R[0], 'yaxis.range': R[1]});
   }
   function front(gd, fig) {
-    const f = {gd: gd, dims: fig.dims, three: gd.id === 'front-3d', ranges: fig.ranges};
+    const f = {gd: gd, dims: fig.dims, three: gd.id === 'front-3d', ranges: fig.ranges, ready: false};
     fronts.push(f);
-    Plotly.newPlot(gd, fig.data, fig.layout, CFG).then(() => {
+    Plotly.newPlot(gd, fig.data, fig.layout, CFG).then(() => {   // restyled only once drawn
+      f.ready = true;
       if (!others.checked) Plotly.restyle(gd, {visible: false}, [0, 1]);
       if (whole) applyRange(f);
       mark(f); brushFront(f); drawn(gd);
@@ -760,8 +761,10 @@ _JS = r"""
     fronts.forEach(brushFront);
   }
   function brushFront(f) {          // 2-D fronts: the Pareto points outside the brushes faded
-    if (!f.gd.data || f.three) return;
-    const t = f.gd.data[2], idx = pass === null ? null : t.text.map((n, i) => pass.has(n) ? i : -1).filter(i => i >= 0);
+    if (!f.ready || f.three || (pass === null && !f.brushed)) return;
+    // every point selected when the brushes are cleared (selectedpoints null breaks plotly's later autorange)
+    const t = f.gd.data[2], idx = t.text.map((n, i) => pass === null || pass.has(n) ? i : -1).filter(i => i >= 0);
+    f.brushed = pass !== null;
     Plotly.restyle(f.gd, {selectedpoints: [idx], 'unselected.marker.opacity': 0.12}, [2]);
   }
   function pcShow() {
@@ -782,7 +785,7 @@ _JS = r"""
   Plotly.newPlot(hv, FIG.hypervolume.data, FIG.hypervolume.layout, CFG).then(() => drawn(hv));
   performance.mark('exo-overview');
   const others = document.getElementById('show-others');
-  others.addEventListener('change', () => fronts.forEach(f => { if (f.gd.data) Plotly.restyle(f.gd, {visible: others.checked}, [0, 1]); }));
+  others.addEventListener('change', () => fronts.forEach(f => { if (f.ready) Plotly.restyle(f.gd, {visible: others.checked}, [0, 1]); }));
   const rows = Array.from(document.querySelectorAll('#pareto-table tbody tr'));
   rows.forEach(tr => tr.addEventListener('click', e => select(tr.dataset.key, e.shiftKey)));
   document.querySelectorAll('input[name=gait]').forEach(r => r.addEventListener('change', e => {
@@ -793,7 +796,7 @@ _JS = r"""
 
   // ---- selection
   function mark(f) {          // the selected designs' points: circles (2-D, cheap to redraw) or the last trace (3-D)
-    if (!f || !f.gd.data) return;
+    if (!f || !f.ready) return;
     const at = selected.map(k => f.dims.map(o => D.designs[k].front[D.objectives.indexOf(o)]));
     if (f.three) {
       Plotly.restyle(f.gd, {x: [at.map(p => p[0])], y: [at.map(p => p[1])], z: [at.map(p => p[2])],
@@ -829,7 +832,7 @@ _JS = r"""
     const ds = selected.map(k => D.designs[k]);
     const fit = c => c[0] + ' / ' + c[1];
     const pts = x => x === null || x === undefined ? '–' : x.toFixed(2);
-    const lines = [['file', ds.map(v => '<code>' + esc(v.file) + '</code>')],
+    const lines = [['file in designs/', ds.map(v => '<code>' + esc(v.file.replace(/^designs\//, '')) + '</code>')],
       ['heights [cm]', ds.map(v => v.height_range_cm ? v.height_range_cm[0] + '–' + v.height_range_cm[1] : 'all')]];
     D.objective_labels.forEach((l, j) => lines.push([l, ds.map(v => v.objective_text[j])]));
     lines.push(['Σ rest length [mm]', ds.map(v => v.rest_sum_mm.toFixed(0))]);

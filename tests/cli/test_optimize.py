@@ -37,22 +37,45 @@ def test_default_hypervolume_stays_above_the_reference(default_study_run):
         assert hv[name]["hypervolume"] >= ref * (1 - REFERENCE["relative_tolerance"]), (name, hv[name], ref)
 
 
+#: Design files that `exodesign evaluate` re-evaluates as a user would (one process each): the built
+#: design and the first, middle and last Pareto design files by name; every file goes through the
+#: evaluation the command calls (`evaluate_design` → `summary`) in the test process.
+CLI_EVALUATED = 4
+
+
+def _check_summary(summary, name):
+    assert set(summary.gait) == {"walking", "running"}, name
+    assert summary.within_limits.all(), (name, summary.loc[~summary.within_limits].head())
+    assert (summary.max_contraction <= summary.contraction_limit + 1e-9).all(), name
+    assert (summary.max_stretch <= summary.stretch_limit + 1e-9).all(), name
+    assert (summary.tendon_length_m >= -1e-12).all(), name
+
+
 def test_every_pareto_design_keeps_every_muscle_within_its_limits(default_study_run, tmp_path):
-    """Re-evaluate each exported design file with `exodesign evaluate`, not the optimizer's numbers."""
+    """Re-evaluate each exported design file as read back from its YAML, not the optimizer's numbers."""
+    from exodesign.evaluation import evaluate_design
+    from exodesign.gait import load_population
+
     files = sorted({p.name.split("_", 1)[1]: p for p in Path(default_study_run, "designs").glob("*_*.yaml")}.values())
     assert files
+    pop = load_population("default")
+    gaitsets = {g: pop.gait(g) for g in pop.gaits}
+    for f in files:                                   # every file: the evaluation `exodesign evaluate` runs
+        d = Design.from_yaml(f)
+        assert d.tendon == "standing"
+        _check_summary(evaluate_design(d, gaitsets).summary(), f.name)
+    picked = [Path(default_study_run, "designs", "recommended.yaml")] + [files[i] for i in
+                                                                        sorted({0, len(files) // 2, len(files) - 1})]
     runner = CliRunner()
-    for f in files:
+    for f in picked[:CLI_EVALUATED]:                  # and the command itself, on a spread of them
         out = tmp_path / f.stem
         r = runner.invoke(cli, ["evaluate", str(f), "--out", str(out), "--no-figures", "--format", "parquet"])
         assert r.exit_code == 0, r.output
-        summary = pd.read_parquet(out / "summary.parquet")
-        assert set(summary.gait) == {"walking", "running"}
-        assert summary.within_limits.all(), summary.loc[~summary.within_limits].head()
-        assert (summary.max_contraction <= summary.contraction_limit + 1e-9).all()
-        assert (summary.max_stretch <= summary.stretch_limit + 1e-9).all()
-        assert (summary.tendon_length_m >= -1e-12).all()
-        assert Design.from_yaml(f).tendon == "standing"
+        cli_summary = pd.read_parquet(out / "summary.parquet")
+        _check_summary(cli_summary, f.name)
+        lib = evaluate_design(Design.from_yaml(f), gaitsets).summary()
+        assert len(cli_summary) == len(lib)
+        assert np.array_equal(cli_summary.max_contraction.to_numpy(), lib.max_contraction.to_numpy())
 
 
 def test_nothing_feasible_exits_3_with_a_least_infeasible_report(tmp_path):

@@ -205,6 +205,10 @@ def test_brushing_an_axis_filters_the_table_and_the_fronts(browser, run):
         r.page.locator("#pc-clear").click()
         after = r.js("Array.from(document.querySelectorAll('#pareto-table tbody tr')).filter(tr => tr.offsetParent).length")
         assert after == before
+        n = r.js("() => document.getElementById('front-0').data[2].x.length")
+        assert r.js("() => document.getElementById('front-0').data[2].selectedpoints.length") == n
+        r.page.locator("#pareto-table tbody tr").nth(1).click()              # selecting still works after a brush
+        assert r.errors == []
     finally:
         r.page.context.close()
 
