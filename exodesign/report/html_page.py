@@ -8,6 +8,7 @@ import gzip
 import html
 import json
 import re
+from importlib.resources import files
 
 import numpy as np
 
@@ -20,6 +21,11 @@ table{border-collapse:collapse;font-size:.85em} th,td{border:1px solid #ddd;padd
 th{background:#f6f6f6;position:sticky;top:0} td:first-child,th:first-child{text-align:left}
 td.ok{color:#1a7f37} td.bad{color:#c62828;font-weight:600}
 """
+
+
+def asset(name: str) -> str:
+    """The text of ``exodesign/report/assets/<name>``: the pages' style sheets and scripts."""
+    return files("exodesign.report").joinpath("assets", name).read_text(encoding="utf-8")
 
 
 def rounded(x, nd: int):

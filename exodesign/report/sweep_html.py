@@ -24,7 +24,7 @@ import numpy as np
 from ..files import write_text
 from ..geometry import MUSCLE_NAMES
 from ..optimize import pareto as P
-from .html_page import html_page, rounded
+from .html_page import asset, html_page, rounded
 from .markdown import DISPLAY, fmt_mm, fmt_pct
 from .size_chart import SHORT, fmt_cm
 
@@ -413,40 +413,6 @@ def write_sweep_html(result, design_files: dict | None = None) -> str:
     return write_text(Path(result.out) / SWEEP_HTML, render_sweep_html(result, design_files))
 
 
-_CSS = """
-.grid{display:grid;grid-template-columns:repeat(auto-fill,minmax(460px,1fr));gap:8px}
-table.sizes td.ends{text-align:left;max-width:32em} details summary{cursor:pointer}
-"""
+_CSS = asset("sweep.css")
 
-_JS = r"""
-(function () {
-  'use strict';
-  const FIG = JSON.parse(document.getElementById('sweep-figures').textContent);
-  const CFG = {displaylogo: false, responsive: true};
-  const plots = [];
-  function draw(id, f) {
-    const el = document.getElementById(id);
-    if (el && f) plots.push(Plotly.newPlot(el, f.data, f.layout, CFG).then(() => { el.dataset.drawn = '1'; }));
-  }
-  FIG.fronts.forEach((f, i) => {
-    draw('front-' + i, f);
-    const el = document.getElementById('front-' + i);
-    if (el) el.on('plotly_click', ev => {          // a point → its height's design file and report
-      const p = ev.points && ev.points[0];
-      if (!p || p.customdata == null) return;
-      const file = String(p.customdata), dir = file.split('/')[0];
-      const said = document.getElementById('front-link');
-      said.innerHTML = '';
-      [[file, file], [dir + '/report.html', dir + '/report.html']].forEach(([href, text], k) => {
-        if (k) said.append(', ');
-        const a = document.createElement('a'); a.href = href; a.textContent = text; said.append(a);
-      });
-      document.body.dataset.frontLink = file;
-    });
-  });
-  draw('size-chart', FIG.sizes);
-  draw('fixed-fails', FIG.fails);
-  draw('fixed-curves', FIG.curves);
-  Promise.all(plots).then(() => { document.body.dataset.ready = '1'; });
-})();
-"""
+_JS = asset("sweep.js")
