@@ -7,13 +7,19 @@ length, margins in percentage points, lengths in mm, heights in cm, angles in de
 JavaScript is embedded (``plotly.offline.get_plotlyjs``): the page needs no network; the frame and
 the shared style are :mod:`exodesign.report.html_page`'s (as ``sweep.html``'s).
 
-The page: the front zoomed (each objective pair and a 3-D view; dominated and infeasible trials
-faded, hidden by a toggle or a legend click), parallel coordinates of objectives and design
-variables (brushing), hypervolume per generation, the table of the Pareto designs; a click on a
-design (a point or a table row; shift-click adds up to three side by side) selects it everywhere:
-its animated stick figure, length-change curves with the McKibben limits, velocity curves, fit
-per wearer, margins and the ``exodesign export`` command. ``<body data-selected-trial>`` holds the
-selected trial (``data-selected-design``: its key, ``data-compare``: every key shown).
+The page: the "Build this" card (:mod:`exodesign.report.build_card`, plain HTML ahead of every
+script); the front, zoomed or over the whole range (each objective pair and a 3-D view; dominated
+and infeasible trials faded, the built design, its search trial and the knee as markers) with an
+aligned comparison of the selected designs beside it; parallel coordinates in axis groups whose
+brushes filter the table and the fronts; the built design's tolerances and margin derivatives;
+hypervolume per generation; the table of the Pareto designs. A click on a design (the nearest
+design point, or a table row; shift-click adds up to three side by side) selects it everywhere:
+its animated stick figure, length-change curves with the McKibben limits and the worst wearers,
+velocity curves, fit per wearer, margins and the ``exodesign export`` command.
+``<body data-selected-trial>`` holds the selected trial (``data-selected-design``: its key,
+``data-compare``: every key shown, ``data-columns-laid``: the keys whose columns are drawn). The
+style and script are ``assets/report.css`` and ``assets/report.js``; the numbers are packed
+(:func:`exodesign.report.html_page.packed_json`).
 """
 from __future__ import annotations
 

@@ -87,6 +87,24 @@ def test_curves_limits_fit_and_margins(views, run):
                 assert worst >= 0
 
 
+def test_the_worst_wearers_curves_reach_the_margins_worst_values(views):
+    """The curves drawn for the wearers who contract and stretch each muscle most peak at the
+    worst values its margins are computed from (the same wearers, the same evaluation)."""
+    v, _ = views
+    for key, d in v["designs"].items():
+        kc = np.array([m["max_contraction"] for m in d["margins"]])
+        ks = np.array([m["max_stretch"] for m in d["margins"]])
+        worst_c = np.zeros(6)
+        worst_s = np.full(6, -np.inf)
+        for g, c in d["curves"].items():
+            w = c["worst"]
+            assert w["contraction"].shape == (len(v["phase"][g]), 6) and len(w["stretch_subject"]) == 6
+            worst_c = np.maximum(worst_c, -w["contraction"].min(axis=0))
+            worst_s = np.maximum(worst_s, w["stretch"].max(axis=0))
+        np.testing.assert_allclose(worst_c, kc, rtol=0, atol=1e-12, err_msg=str(key))
+        np.testing.assert_allclose(worst_s, ks, rtol=0, atol=1e-12, err_msg=str(key))
+
+
 def test_hypervolume_history_ends_at_the_reported_hypervolume(run):
     t = pd.read_parquet(run.folder / "trials.parquet")
     hv = json.loads((run.folder / "hypervolume.json").read_text())
