@@ -82,7 +82,7 @@ def packed_json(obj) -> str:
     """``obj`` as JSON, gzip-compressed (no time stamp: the same bytes for the same data) and
     base64-encoded, for a ``<script type="application/gzip+base64">`` element."""
     raw = json.dumps(obj, separators=(",", ":"), allow_nan=False).encode()
-    return base64.b64encode(gzip.compress(raw, compresslevel=9, mtime=0)).decode("ascii")
+    return base64.b64encode(gzip.compress(raw, compresslevel=6, mtime=0)).decode("ascii")
 
 
 def page_blocks(page: str) -> dict:
