@@ -66,6 +66,8 @@ from .sizing import LIMIT_TOLERANCE
 DERIVATIVE_STEP_M = 1e-6
 #: Default spacing of the search grid [m].
 GRID_M = 5e-4
+#: Default largest displacement [m] searched on each side of a coordinate.
+SEARCH_M = 0.03
 #: Limit kinds, in the order of the margin arrays' last axis.
 LIMIT_KINDS = ("contraction", "stretch", "negative tendon")
 TENDON_ASSUMPTIONS = ("refit", "keep")
@@ -182,7 +184,7 @@ def _gaitsets(gaitsets) -> dict:
 
 
 def fit_tolerances(design: Design, gaitsets, *, max_contraction=None, max_stretch=None, tendon: str = "refit",
-                   search_m: float = 0.03, resolution_m: float = 1e-5, grid_m: float = GRID_M) -> pd.DataFrame:
+                   search_m: float = SEARCH_M, resolution_m: float = 1e-5, grid_m: float = GRID_M) -> pd.DataFrame:
     """How far each attachment coordinate may be off, alone, before a wearer reaches a limit.
 
     Parameters
@@ -309,6 +311,12 @@ def fit_tolerances(design: Design, gaitsets, *, max_contraction=None, max_stretc
     return table
 
 
+def smallest_first(table: pd.DataFrame) -> pd.DataFrame:
+    """The rows of :func:`fit_tolerances`' table, smallest tolerance first (then the smaller − and
+    + tolerance; a stable order for ties). Keeps ``attrs``."""
+    return table.sort_values(["tolerance_m", "tolerance_minus_m", "tolerance_plus_m"], kind="mergesort")
+
+
 def tolerance_markdown(table: pd.DataFrame, digits: int = 1) -> str:
     """Markdown table of ``fit_tolerances`` in millimetres, smallest tolerance first.
 
@@ -328,7 +336,7 @@ def tolerance_markdown(table: pd.DataFrame, digits: int = 1) -> str:
     def pct(v):
         return "—" if not np.isfinite(v) else f"{100.0 * v:.3g}"
 
-    t = table.sort_values(["tolerance_m", "tolerance_minus_m", "tolerance_plus_m"], kind="mergesort")
+    t = smallest_first(table)
     head = ("| muscle | point | segment | coordinate | nominal (mm) | − tolerance (mm) | + tolerance (mm) "
             "| first limit − | first limit + | d contraction margin (% l0/mm) | d stretch margin (% l0/mm) |")
     lines = [head, "|" + "---|" * 11]

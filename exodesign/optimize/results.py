@@ -154,14 +154,15 @@ def recommend(chart, candidates: list, reference_height_m: float, knee_reason: s
     return Recommendation(size.design, size.candidate, c["name"], c["trial"], c["polished"], (lo, hi), size.number, why)
 
 
-def margins_table(problem, design, gaitsets: dict):
+def margins_table(problem, design, gaitsets: dict, result=None):
     """Smallest margin over all wearers per muscle and limit of one design, against the study's
     limits (:func:`exodesign.evaluation.margin_table` over every gait; pandas DataFrame, one row
-    per muscle)."""
+    per muscle). ``result``: the design's ``evaluate_design`` on ``gaitsets``, when already made."""
     from ..evaluation import evaluate_design
 
     kmax, smax = design_limits(problem, [design])
-    m = evaluate_design(design, gaitsets).margins({"max_contraction": kmax[0], "max_stretch": smax[0]})
+    res = evaluate_design(design, gaitsets) if result is None else result
+    m = res.margins({"max_contraction": kmax[0], "max_stretch": smax[0]})
     over = "all" if (m["gait"] == "all").any() else m["gait"].iloc[0]
     return m[m["gait"] == over].drop(columns="gait").reset_index(drop=True)
 

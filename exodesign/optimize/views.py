@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..anthropometry import segment_lengths
+from ..evaluation import evaluate_design
 from ..geometry import MUSCLE_NAMES
 from ..kinematics import as_batch, design_tendon_lengths, evaluate, peaks
 from ..reference import pose
@@ -105,13 +106,14 @@ def _curves(designs, gaitset) -> list[dict]:
     return out
 
 
-def _worst_curves(design, wearers: dict) -> dict:
+def _worst_curves(result) -> dict:
     """{gait: ``contraction`` / ``stretch`` [T, 6] — per muscle the length change ε of the wearer who
     contracts (stretches) it most over the cycle, and ``contraction_subject`` / ``stretch_subject``
-    [6] who} of one design over ``wearers`` {gait: GaitSet} (the wearers its margins are over)."""
+    [6] who} of one design's ``evaluate_design`` result (over the wearers its margins are over)."""
     out = {}
-    for g, gs in wearers.items():
-        eps = evaluate([design], gs).length_change[0]          # [S, T, 6]
+    for g, r in result.gaits.items():
+        gs = r.gait
+        eps = r.kinematics.length_change[0]                    # [S, T, 6]
         kc, ks = eps.min(axis=1).argmin(axis=0), eps.max(axis=1).argmax(axis=0)
         m = np.arange(eps.shape[2])
         ids = list(gs.subject_ids)
@@ -240,8 +242,9 @@ def design_views(problem, designs: dict, *, height_ranges: dict | None = None, s
                     c[0], c[1] = c[0] + int(v), c[1] + 1
         wearers = everyone if rng is None else {g: gs for g, gs in gaits_in_range(everyone, rng).items()
                                                 if gs is not None}
-        margins = margins_table(problem, d, wearers).to_dict("records") if wearers else []
-        worst = _worst_curves(d, wearers) if wearers else {}
+        evaluated = evaluate_design(d, wearers) if wearers else None      # margins and worst curves
+        margins = margins_table(problem, d, wearers, evaluated).to_dict("records") if wearers else []
+        worst = _worst_curves(evaluated) if wearers else {}
         out["designs"][key] = {
             "name": d.name, "sizes": [m.size for m in d.muscles], "rest_length_m": np.array(d.rest_lengths),
             "tendon": d.tendon, "height_range_m": None if rng is None else [float(rng[0]), float(rng[1])],

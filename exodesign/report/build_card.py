@@ -18,6 +18,8 @@ from pathlib import Path
 import numpy as np
 
 from ..geometry import MUSCLE_NAMES
+from ..tolerance import smallest_first
+from .html_page import inline_html
 from .markdown import DISPLAY, objective_text
 from .built_text import outside_text, sized_for_text, source_text
 
@@ -29,14 +31,6 @@ def _num(field: str, value, text: str) -> str:
     """A number of the card: its stored value and its display text."""
     v = "" if value is None else repr(float(value))
     return f"<span class='num' data-field='{html.escape(field)}' data-value='{v}'>{html.escape(text)}</span>"
-
-
-def _md_code(text: str) -> str:
-    """Markdown's `code` spans and **bold** of the report's sentences → HTML (the text escaped)."""
-    out, parts = "", html.escape(text).split("`")
-    for i, p in enumerate(parts):
-        out += f"<code>{p}</code>" if i % 2 else p.replace("**", "")
-    return out
 
 
 def _size_rows(a, objectives) -> tuple[list[str], list[str]]:
@@ -81,7 +75,7 @@ def build_card_html(run_dir, analysis) -> str:
     if v is None or v.get("built") is None:
         rec = a.recommended
         why = "" if rec is None else f" The least-infeasible trial is trial {int(rec['trial'])}."
-        diag = "".join(f"<li>{_md_code(d)}</li>" for d in (a.diagnosis or []))
+        diag = "".join(f"<li>{inline_html(d)}</li>" for d in (a.diagnosis or []))
         return (f"<section id='build' class='card none'><h2>Nothing to build</h2><p>No trial of this run meets every "
                 f"constraint.{html.escape(why)}</p>" + (f"<ul>{diag}</ul>" if diag else "") + "</section>")
     b, ans = v["built"], v["answer"]
@@ -95,8 +89,8 @@ def build_card_html(run_dir, analysis) -> str:
     s = ("<section id='build' class='card'><h2>Build this</h2>"
          f"<p class='lead'>Build <a id='design-file' href='{html.escape(b['design_file'])}' download>"
          f"<code>{html.escape(b['design_file'])}</code></a> for {who}: the geometry of "
-         f"{_md_code(source_text(b))}. <span id='why'>Why this design: {html.escape(ans.reason)}.</span></p>")
-    s += ("<p>Its objectives over the wearers its rest lengths were sized for (" + _md_code(sized_for_text(b)) + "): "
+         f"{inline_html(source_text(b))}. <span id='why'>Why this design: {html.escape(ans.reason)}.</span></p>")
+    s += ("<p>Its objectives over the wearers its rest lengths were sized for (" + inline_html(sized_for_text(b)) + "): "
           + ", ".join(f"{html.escape(DISPLAY[o][2])} <b>{_num(f'built.objective.{o}', val, objective_text(o, val))}</b>"
                       for o, val in b["objectives"].items()) + ".</p>")
     head, rows = _size_rows(a, objectives)
@@ -108,7 +102,7 @@ def build_card_html(run_dir, analysis) -> str:
            f"{_num('verdict.search.of', se['of'], str(se['of']))} searched wearers in its range"]
     out = outside_text(b["wearers"]["searched"])
     if out:
-        fit[-1] += f" ({_md_code(out)})"
+        fit[-1] += f" ({inline_html(out)})"
     if ho is not None:
         fit.append(f"{_num('verdict.holdout.fits', ho['fits'], str(ho['fits']))} of "
                    f"{_num('verdict.holdout.of', ho['of'], str(ho['of']))} held-out wearers, whom the search never saw")
@@ -131,7 +125,7 @@ def build_card_html(run_dir, analysis) -> str:
           f"({html.escape(str(m['muscle'].iloc[ks]))}; the study asks {mg.stretch_points:g}).</p>")
     tol = v["tolerances"]
     if len(tol):
-        t = tol.sort_values(["tolerance_m", "tolerance_minus_m", "tolerance_plus_m"], kind="mergesort").head(CARD_TOLERANCES)
+        t = smallest_first(tol).head(CARD_TOLERANCES)
         items = []
         for i, (_, r) in enumerate(t.iterrows()):
             val = float(r["tolerance_m"])

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 
 def tendon_text(tendon: str) -> str:
+    """A design's tendon rule in words."""
     return ("set on each wearer standing, l* = L(0) − l0·(1 + ε0)" if tendon == "standing" else
             "fixed: one tendon length per muscle for every wearer" if tendon == "fixed" else tendon)
 

@@ -28,6 +28,14 @@ def asset(name: str) -> str:
     return files("exodesign.report").joinpath("assets", name).read_text(encoding="utf-8")
 
 
+def inline_html(text: str) -> str:
+    """A sentence of the reports with Markdown's inline marks (``code``, **bold**) as HTML, the
+    rest escaped."""
+    out = html.escape(str(text))
+    out = re.sub(r"`([^`]*)`", r"<code>\1</code>", out)
+    return re.sub(r"\*\*([^*]+)\*\*", r"<b>\1</b>", out)
+
+
 def rounded(x, nd: int):
     """``x`` rounded to ``nd`` decimals as nested lists (NaN/inf → None)."""
     a = np.round(np.asarray(x, dtype=np.float64), nd)

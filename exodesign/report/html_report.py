@@ -33,9 +33,10 @@ import numpy as np
 from ..files import write_text
 from ..geometry import MUSCLE_NAMES
 from ..optimize import pareto as P
+from ..tolerance import SEARCH_M, smallest_first
 from .figures import MUSCLE_COLORS
-from .build_card import _md_code, build_card_html
-from .html_page import asset, html_page, rounded as _r, rounded_parts
+from .build_card import build_card_html
+from .html_page import asset, html_page, inline_html, rounded as _r, rounded_parts
 from .markdown import DISPLAY, objective_text
 
 #: The page's file name in a run folder.
@@ -366,8 +367,8 @@ def _sensitivity_figure(analysis) -> dict | None:
     v = analysis.verdict
     if v is None or v.get("tolerances") is None or not len(v["tolerances"]):
         return None
-    t = v["tolerances"].sort_values(["tolerance_m", "tolerance_minus_m", "tolerance_plus_m"], kind="mergesort")
-    cap = float(t.attrs.get("search_m", 0.02))
+    t = smallest_first(v["tolerances"])
+    cap = float(t.attrs.get("search_m", SEARCH_M))
     names = [f"{r.muscle} {r.point} {r.coordinate}" for r in t.itertuples()]
 
     def capped(x):
@@ -406,7 +407,7 @@ def _convergence_html(analysis) -> str:
     first = conv["first_feasible_generation"]
     said = (f"No feasible design in {conv['generations']} generations" if first is None else
             f"First feasible design in generation {first} of {conv['generations']}")
-    return (f"<p id='convergence-said'><b>{html.escape(said)}</b>; {_md_code(conv['sentence'])}.</p>")
+    return (f"<p id='convergence-said'><b>{html.escape(said)}</b>; {inline_html(conv['sentence'])}.</p>")
 
 
 def _hypervolume_figure(views, hv) -> dict:

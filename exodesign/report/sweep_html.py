@@ -15,7 +15,6 @@ every plot is drawn.
 from __future__ import annotations
 
 import html
-import re
 from itertools import combinations
 from pathlib import Path
 
@@ -24,7 +23,7 @@ import numpy as np
 from ..files import write_text
 from ..geometry import MUSCLE_NAMES
 from ..optimize import pareto as P
-from .html_page import asset, html_page, rounded
+from .html_page import asset, html_page, inline_html, rounded
 from .markdown import DISPLAY, fmt_mm, fmt_pct
 from .size_chart import SHORT, fmt_cm
 
@@ -301,7 +300,7 @@ def _fixed_html(result) -> str:
     check, info = result.fixed, result.fixed_info
     if check is None:
         return "<p>No fixed-design check.</p>"
-    label = re.sub(r"`([^`]*)`", r"<code>\1</code>", html.escape(str(info.get("label", check.design_name))))
+    label = inline_html(info.get("label", check.design_name))
     s = (f"<p>Design: {label} (<code>fixed_design.yaml</code>; "
          f"tendons <b>{html.escape(str(info.get('tendon', '')))}</b>). Its rest lengths are NOT re-sized: at each "
          f"height ({fmt_cm(check.heights_m[0])}–{fmt_cm(check.heights_m[-1])} cm, {len(check.heights_m)} heights) the "
@@ -350,7 +349,7 @@ def _coverage_notes(result) -> str:
     """Why a size can cover a height whose own search found nothing feasible, and why the one
     fixed design fits a narrower range than the sizes."""
     notes = []
-    empty = {round(100 * r.height_m, 2): r for r in result.runs if r.status != "skipped" and not r.n_feasible}
+    empty = {round(100 * r.height_m, 2) for r in result.runs if r.status != "skipped" and not r.n_feasible}
     for rule, ch in (result.charts or {}).items():
         for z in ch.sizes:
             inside = [h for h in empty if 100 * z.height_range_m[0] - 1e-6 <= h <= 100 * z.height_range_m[1] + 1e-6]

@@ -15,6 +15,7 @@ import pytest
 from exodesign.geometry import MUSCLE_NAMES
 from exodesign.optimize.pareto import OBJECTIVE_COLUMNS
 from exodesign.report.markdown import objective_text
+from exodesign.tolerance import smallest_first
 
 from .conftest import open_page
 
@@ -86,8 +87,7 @@ def test_the_sensitivity_view_is_tolerances_csv(report, run):
     r.page.wait_for_function("document.getElementById('sensitivity-plot').dataset.drawn === '1'", timeout=20_000)
     bars = r.js("""() => document.getElementById('sensitivity-plot').data.map(t => ({name: t.name, y: t.y, x: t.x,
         c: t.customdata || null}))""")
-    tol = pd.read_csv(run.folder / "tolerances.csv").sort_values(
-        ["tolerance_m", "tolerance_minus_m", "tolerance_plus_m"], kind="mergesort")
+    tol = smallest_first(pd.read_csv(run.folder / "tolerances.csv"))
     names = [f"{m} {p} {c}" for m, p, c in zip(tol["muscle"], tol["point"], tol["coordinate"])]
     by = {b["name"]: b for b in bars}
     minus, plus = by["− tolerance [mm]"], by["+ tolerance [mm]"]
@@ -175,7 +175,7 @@ def test_three_designs_side_by_side_never_overlap(browser, run, width):
         assert c["table"]["r"] <= c["wrap"]["r"] + 1 and c["wrap"]["r"] <= width
         for row in c["cells"]:                                                   # cells side by side, none on another
             assert all(row[i]["r"] <= row[i + 1]["l"] + 1 for i in range(len(row) - 1))
-            assert len(row) == 4
+            assert len(row) == 1 + len(keys[:3])              # the label and one cell per design
         assert not any(_overlap(c["wrap"], f) for f in box["fronts"])           # beside the fronts, not on them
         if width == 1280 and os.environ.get("EXODESIGN_SCREENSHOT") == "1":
             r.page.locator("#compare").screenshot(path=str(DOCS / "report_html_compare.png"))
